@@ -1,0 +1,77 @@
+"""Plain domain types shared by the cores and the codecs (no ROS here).
+
+Times are seconds of simulation time (float), positions metres in the ``map`` frame,
+angles radians, counter-clockwise from the x axis.
+"""
+
+from dataclasses import dataclass
+import math
+
+
+@dataclass(frozen=True)
+class UnicycleState:
+    """Pose and body velocity of a unicycle robot."""
+
+    x: float
+    y: float
+    theta: float
+    v: float = 0.0
+    w: float = 0.0
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One position measurement of something inside a sensor's disc.
+
+    ``covariance`` is the 2x2 position covariance, row-major ``(xx, xy, yx, yy)``.
+    """
+
+    stamp: float
+    sensor: int
+    x: float
+    y: float
+    covariance: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class TargetState:
+    """Ground-truth state of a target (evader) at ``stamp``."""
+
+    target_id: int
+    stamp: float
+    x: float
+    y: float
+    vx: float
+    vy: float
+
+    @property
+    def speed(self) -> float:
+        """Return the target's speed in m/s."""
+        return math.hypot(self.vx, self.vy)
+
+    @property
+    def heading(self) -> float:
+        """Return the direction of motion in radians."""
+        return math.atan2(self.vy, self.vx)
+
+
+@dataclass(frozen=True)
+class Capture:
+    """Target ``target_id`` was captured by pursuer ``pursuer`` at ``stamp``."""
+
+    stamp: float
+    target_id: int
+    pursuer: int
+    x: float
+    y: float
+
+
+@dataclass(frozen=True)
+class Collision:
+    """Pursuer ``pursuer``'s platform touched ``other`` (``'obstacle_<j>'``, ...) at ``stamp``."""
+
+    stamp: float
+    pursuer: int
+    other: str
+    x: float
+    y: float

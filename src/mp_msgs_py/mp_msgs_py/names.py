@@ -1,0 +1,64 @@
+"""Topic names and frame ids of the Marco Polo system.
+
+All topic names are relative, so that a whole run can be pushed into a namespace
+(``--ros-args -r __ns:=/run_1``); per-robot topics are built with :func:`pursuer_topic`.
+Frames follow REP 103/105: one fixed ``map`` frame, x east, y north, metres and radians.
+"""
+
+CLOCK = '/clock'
+"""Simulation time (rosgraph_msgs/Clock); absolute, as rclpy's time source expects."""
+
+# Per pursuer, under the pursuer's namespace (``pursuer_<i>/...``).
+CMD_VEL = 'cmd_vel'
+ODOM = 'odom'
+DETECTIONS = 'detections'
+CAPTURES = 'captures'
+COLLISIONS = 'collisions'
+PLAN = 'plan'
+INTERCEPT_PATH = 'intercept_path'
+
+# System-wide.
+GROUND_TRUTH_TARGETS = 'ground_truth/targets'
+TARGET_EXITS = 'ground_truth/exits'
+WORLD_MARKERS = 'markers/world'
+SIM_MARKERS = 'markers/sim'
+LOCKSTEP_STATS = 'sim/lockstep'
+
+MAP_FRAME = 'map'
+PURSUER_PREFIX = 'pursuer_'
+TARGET_PREFIX = 'target_'
+
+
+def pursuer_namespace(index: int) -> str:
+    """Return the relative namespace of pursuer ``index`` (``pursuer_<index>``)."""
+    if index < 0:
+        raise ValueError(f'pursuer index must be >= 0, got {index}')
+    return f'{PURSUER_PREFIX}{index}'
+
+
+def pursuer_topic(index: int, topic: str) -> str:
+    """Return the relative name of ``topic`` in pursuer ``index``'s namespace."""
+    return f'{pursuer_namespace(index)}/{topic}'
+
+
+def pursuer_base_frame(index: int) -> str:
+    """Return the body frame of pursuer ``index`` (``pursuer_<index>/base_link``)."""
+    return f'{pursuer_namespace(index)}/base_link'
+
+
+def target_frame(target_id: int) -> str:
+    """Return the frame id naming target ``target_id`` (``target_<id>``)."""
+    return f'{TARGET_PREFIX}{target_id}'
+
+
+def parse_indexed(name: str, prefix: str) -> int:
+    """Return the index in ``<prefix><index>`` (also ``<prefix><index>/...``).
+
+    Raises:
+        ValueError: when ``name`` does not have that form.
+
+    """
+    head = name.split('/', 1)[0]
+    if not head.startswith(prefix) or not head[len(prefix):].isdigit():
+        raise ValueError(f'{name!r} is not of the form {prefix}<index>')
+    return int(head[len(prefix):])

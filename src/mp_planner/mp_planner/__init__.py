@@ -1,0 +1,1 @@
+"""Marco Polo planner: see the package description."""

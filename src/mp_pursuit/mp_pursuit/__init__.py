@@ -1,0 +1,1 @@
+"""Marco Polo pursuit: see the package description."""

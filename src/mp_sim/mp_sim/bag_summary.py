@@ -1,0 +1,59 @@
+"""``bag_summary``: list a bag's topics, counts and duration; export its run to numpy.
+
+Exit codes: 0 ok, 2 the bag cannot be read (the message says which file and why).
+"""
+
+import argparse
+from pathlib import Path
+import sys
+from typing import Optional
+
+import numpy as np
+
+from mp_sim.bag import summarize
+from mp_sim.run_data import load_run
+
+
+def export_npz(bag: Path, path: Path) -> None:
+    """Write a run's trajectories, detections and events to one ``.npz`` file."""
+    run = load_run(bag)
+    arrays = {f'pursuer_{i}': a for i, a in run.pursuers.items()}
+    arrays.update({f'target_{i}': a for i, a in run.targets.items()})
+    arrays['detections'] = run.detections
+    arrays['captures'] = np.array([(c.stamp, c.target_id, c.pursuer, c.x, c.y)
+                                   for c in run.captures]).reshape(-1, 5)
+    arrays['exits'] = np.array([(e.stamp, e.target_id, e.x, e.y)
+                                for e in run.exits]).reshape(-1, 4)
+    arrays['collisions'] = np.array(run.collisions).reshape(-1, 4)
+    np.savez(path, **arrays)
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    """Print a bag's summary (and optionally export it)."""
+    parser = argparse.ArgumentParser(prog='bag_summary', description=__doc__.split('\n')[0])
+    parser.add_argument('bag', type=Path, help='bag folder (with metadata.yaml) or file')
+    parser.add_argument('--npz', type=Path, default=None,
+                        help='also write the run as numpy arrays to this .npz file: '
+                        'pursuer_<i> (t, x, y, theta, v, w), target_<j> (t, x, y, vx, vy), '
+                        'detections (t, sensor, x, y), captures, exits, collisions')
+    args = parser.parse_args(argv)
+    try:
+        topics, start, end = summarize(args.bag)
+    except Exception as exc:  # rosbags raises several unrelated types for unreadable bags
+        print(f'bag_summary: error: {args.bag}: cannot be read as a rosbag2 bag: {exc}',
+              file=sys.stderr)
+        return 2
+    print(f'bag: {args.bag}')
+    print(f'duration: {end - start:.3f} s (from {start:.3f} to {end:.3f} s)')
+    print(f'messages: {sum(t.count for t in topics)} on {len(topics)} topics')
+    width = max((len(t.topic) for t in topics), default=5)
+    for t in topics:
+        print(f'  {t.topic:<{width}}  {t.count:>8}  {t.msgtype}')
+    if args.npz is not None:
+        export_npz(args.bag, args.npz)
+        print(f'wrote {args.npz}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,102 @@
+"""Evaders: straight lines at constant velocity from a point of the boundary of S.
+
+The random model is the paper's (and the notes'): entry point uniform along the perimeter
+by length, heading uniform over the directions that point into S (the half-circle about the
+inward normal of the entry edge), speed uniform in [v_min, v_max], Poisson arrivals.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from mp_msgs_py.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class Evader:
+    """A target: enters at ``(x0, y0)`` at ``t_enter``, leaves S at ``t_exit``."""
+
+    target_id: int
+    t_enter: float
+    x0: float
+    y0: float
+    vx: float
+    vy: float
+    t_exit: float
+
+    def position(self, t: float) -> tuple[float, float]:
+        """Return the position at time ``t`` (on the line, also outside [t_enter, t_exit])."""
+        dt = t - self.t_enter
+        return self.x0 + self.vx * dt, self.y0 + self.vy * dt
+
+
+def exit_time(boundary: np.ndarray, x: float, y: float, vx: float, vy: float) -> float:
+    """Return when a point leaving ``(x, y)`` at velocity ``(vx, vy)`` exits convex ``boundary``.
+
+    ``boundary`` is an (n, 2) counter-clockwise convex polygon containing (x, y) (or on its
+    edge). Each edge is a half-plane ``n . p <= c``; the exit is the first one crossed.
+    """
+    a = np.asarray(boundary, dtype=float)
+    b = np.roll(a, -1, axis=0)
+    edge = b - a
+    normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1)  # outward for CCW order
+    rate = normal @ np.array([vx, vy])
+    slack = np.einsum('ij,ij->i', normal, a) - normal @ np.array([x, y])
+    with np.errstate(divide='ignore'):
+        times = np.where(rate > 1e-15, np.maximum(slack, 0.0) / np.where(rate > 0, rate, 1.0),
+                         np.inf)
+    return float(times.min())
+
+
+def perimeter_point(boundary: np.ndarray, s: float) -> tuple[float, float, float]:
+    """Return the point at arc length ``s`` on the boundary and the inward normal's angle."""
+    a = np.asarray(boundary, dtype=float)
+    b = np.roll(a, -1, axis=0)
+    lengths = np.hypot(*(b - a).T)
+    s = s % lengths.sum()
+    i = int(np.searchsorted(np.cumsum(lengths), s, side='right'))
+    i = min(i, len(a) - 1)
+    start = s - (np.cumsum(lengths)[i] - lengths[i])
+    d = (b[i] - a[i]) / lengths[i]
+    p = a[i] + start * d
+    return float(p[0]), float(p[1]), math.atan2(d[0], -d[1])  # left normal: inward for CCW
+
+
+def draw_entries(boundary: np.ndarray, rng: np.random.Generator, count: int, v_min: float,
+                 v_max: float) -> list[tuple[float, float, float, float]]:
+    """Draw ``count`` entries ``(x, y, heading, speed)`` from the paper's model."""
+    a = np.asarray(boundary, dtype=float)
+    perimeter = float(np.hypot(*(np.roll(a, -1, axis=0) - a).T).sum())
+    out = []
+    for _ in range(count):
+        x, y, inward = perimeter_point(a, rng.uniform(0.0, perimeter))
+        heading = inward + rng.uniform(-0.5 * math.pi, 0.5 * math.pi)
+        out.append((x, y, heading, float(rng.uniform(v_min, v_max))))
+    return out
+
+
+def scenario_evaders(scenario: Scenario) -> list[Evader]:
+    """Return every evader of a scenario (scripted and random), ids from 0 in entry order."""
+    boundary = np.asarray(scenario.boundary)
+    raw = [(s.t_enter, s.x, s.y, s.heading, s.speed) for s in scenario.targets.scripted]
+    rnd = scenario.targets.random
+    if rnd is not None and rnd.max_count > 0:
+        rng = np.random.default_rng(rnd.seed)
+        t_end = min(rnd.t_end, scenario.duration)
+        times = []
+        t = rnd.t_start
+        while len(times) < rnd.max_count:
+            t += rng.exponential(1.0 / rnd.rate)
+            if t >= t_end:
+                break
+            times.append(t)
+        entries = draw_entries(boundary, rng, len(times), scenario.targets.v_min,
+                               scenario.targets.v_max)
+        raw += [(t, x, y, h, v) for t, (x, y, h, v) in zip(times, entries)]
+    raw.sort(key=lambda e: e[0])
+    evaders = []
+    for i, (t, x, y, h, v) in enumerate(raw):
+        vx, vy = v * math.cos(h), v * math.sin(h)
+        evaders.append(Evader(i, t, x, y, vx, vy, t + exit_time(boundary, x, y, vx, vy)))
+    return evaders

@@ -1,0 +1,30 @@
+"""Unicycle kinematics, integrated exactly.
+
+With constant inputs (v, w) over a step the unicycle moves on a circular arc, so the step
+is the closed form, not an Euler approximation. Written as
+``dx = v dt cos(th + w dt / 2) sinc(w dt / 2)`` (and likewise for y), it is exact for every
+w, including w = 0, with no division by a small w.
+"""
+
+import numpy as np
+
+
+def wrap_angle(theta: np.ndarray) -> np.ndarray:
+    """Return angles wrapped into [-pi, pi)."""
+    return (np.asarray(theta) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def saturate(v: np.ndarray, w: np.ndarray, v_max: np.ndarray,
+             w_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Clip each input to its bound: |v| <= v_max, |w| <= w_max (elementwise)."""
+    return np.clip(v, -v_max, v_max), np.clip(w, -w_max, w_max)
+
+
+def integrate_unicycle(x: np.ndarray, y: np.ndarray, theta: np.ndarray, v: np.ndarray,
+                       w: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Advance unicycles by ``dt`` seconds under constant inputs (arrays broadcast)."""
+    half = 0.5 * np.asarray(w) * dt
+    # np.sinc(u) = sin(pi u) / (pi u), so sinc(half / pi) = sin(half) / half.
+    chord = np.asarray(v) * dt * np.sinc(half / np.pi)
+    mid = np.asarray(theta) + half
+    return x + chord * np.cos(mid), y + chord * np.sin(mid), wrap_angle(theta + 2.0 * half)

@@ -1,0 +1,125 @@
+"""The ``recorder`` node: writes every topic of the graph into a rosbag2 (MCAP) bag.
+
+Topics are discovered as they appear; each is subscribed raw (CDR bytes, no decode) with a
+QoS that matches its publishers (reliable and transient-local only if all of them are, so
+latched messages are caught). Ctrl-C or SIGTERM closes the bag properly.
+"""
+
+from functools import partial
+import importlib
+from pathlib import Path
+import re
+import sys
+from typing import Optional
+
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from mp_sim.bag import BagWriter, offered_qos
+
+
+def message_class(type_name: str) -> type:
+    """Return the Python class of ``pkg/msg/Name``."""
+    pkg, kind, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+
+
+class RecorderNode(Node):
+    """Subscribes to every topic it discovers and writes what arrives to a bag."""
+
+    def __init__(self, **kwargs):
+        super().__init__('recorder', **kwargs)
+        self.declare_parameter('output', 'bag', ParameterDescriptor(
+            description='Folder of the bag to write (must not exist)', read_only=True))
+        self.declare_parameter('storage', 'mcap', ParameterDescriptor(
+            description='Bag storage: mcap (Jazzy default) or sqlite3', read_only=True))
+        self.declare_parameter('exclude', '', ParameterDescriptor(
+            description='Regular expression of topics not to record (empty: record all)',
+            read_only=True))
+        self.declare_parameter('discovery_period', 0.2, ParameterDescriptor(
+            description='Wall seconds between looks for new topics',
+            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=10.0)],
+            read_only=True))
+        exclude = self.get_parameter('exclude').value
+        self._exclude = re.compile(exclude) if exclude else None
+        self.bag = BagWriter(Path(self.get_parameter('output').value),
+                             self.get_parameter('storage').value)
+        self._subs: dict[str, object] = {}
+        self._skipped: set[str] = set()
+        self._timer = self.create_timer(self.get_parameter('discovery_period').value,
+                                        self._on_discover,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f'recording to {self.bag.path}')
+        self._on_discover()
+
+    def _on_discover(self) -> None:
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subs or topic in self._skipped:
+                continue
+            if self._exclude is not None and self._exclude.search(topic):
+                self._skipped.add(topic)
+                continue
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue  # the QoS to match is not known until a publisher exists
+            if len(types) != 1 or not self.bag.knows_type(types[0]):
+                self._skipped.add(topic)
+                self.get_logger().warn(f'not recording {topic}: type {types} unknown or mixed')
+                continue
+            reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                           for i in infos)
+            latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                          for i in infos)
+            profile = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST, depth=1000,
+                reliability=ReliabilityPolicy.RELIABLE if reliable else
+                ReliabilityPolicy.BEST_EFFORT,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else
+                DurabilityPolicy.VOLATILE)
+            self.bag.add_topic(topic, types[0], offered_qos(reliable, latched, 10))
+            self._subs[topic] = self.create_subscription(
+                message_class(types[0]), topic, partial(self._on_message, topic), profile,
+                raw=True)
+            self.get_logger().debug(f'recording {topic} [{types[0]}]')
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        self.bag.write(topic, self.get_clock().now().nanoseconds, data)
+
+    def close(self) -> None:
+        """Close the bag and log what it holds."""
+        if not self.bag.closed:
+            self.bag.close()
+            total = sum(self.bag.counts.values())
+            # The context may be shut down already (signal): log without /rosout.
+            rclpy.logging.get_logger('mp_sim.bag').info(
+                f'closed {self.bag.path}: {total} messages on {len(self.bag.counts)} topics')
+
+
+def main(args: Optional[list[str]] = None) -> int:
+    """Record until Ctrl-C / SIGTERM, then close the bag."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = RecorderNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except FileExistsError as exc:
+        print(f'recorder: error: {exc}', file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,133 @@
+"""The end-of-run report: a summary of what happened and a figure like the paper's Fig. 4/5."""
+
+from dataclasses import dataclass
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use('Agg')
+from matplotlib.patches import Circle  # noqa: E402
+from matplotlib.patches import Polygon as PolygonPatch
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mp_msgs_py.scenario import Scenario  # noqa: E402
+from mp_sim.run_data import attribute_detections, detection_events, load_run, RunData  # noqa
+
+
+@dataclass
+class Report:
+    """The summary (text and a dict written as JSON) and the figure's path."""
+
+    text: str
+    summary: dict
+    figure: Path
+
+
+def summarize_run(scenario: Scenario, run: RunData) -> dict:
+    """Return the run's figures: targets entered, detected, captured, distances, collisions."""
+    gate = max(5.0 * scenario.sensing.noise_sigma, 0.05)
+    by_target = attribute_detections(run, gate)
+    period = 1.0 / scenario.sensing.rate
+    captures = {c.target_id: c for c in run.captures}
+    exits = {e.target_id: e for e in run.exits}
+    targets = []
+    for tid, truth in run.targets.items():
+        dets = by_target[tid]
+        targets.append({
+            'id': tid, 'entered': float(truth[0, 0]),
+            'first_detection': float(dets[0, 0]) if len(dets) else None,
+            'detections': int(len(dets)), 'events': detection_events(dets, period),
+            'captured': captures[tid].stamp if tid in captures else None,
+            'captured_by': captures[tid].pursuer if tid in captures else None,
+            'left': exits[tid].stamp if tid in exits else None})
+    distance = {i: float(np.hypot(*np.diff(p[:, 1:3], axis=0).T).sum()) if len(p) > 1 else 0.0
+                for i, p in run.pursuers.items()}
+    n_attributed = sum(len(d) for d in by_target.values())
+    return {
+        'scenario': scenario.name, 'duration': run.end_time,
+        'targets_entered': len(run.targets),
+        'targets_detected': sum(t['first_detection'] is not None for t in targets),
+        'targets_captured': len(captures), 'targets_left': len(exits),
+        'detections': int(len(run.detections)),
+        'false_alarms': int(len(run.detections) - n_attributed),
+        'collisions': len(run.collisions),
+        'distance_driven': distance, 'targets': targets}
+
+
+def summary_text(s: dict) -> str:
+    """Return the summary as the lines printed at the end of a run."""
+    lines = [f"summary of {s['scenario']} ({s['duration']:.1f} s simulated):",
+             f"  targets: {s['targets_entered']} entered, {s['targets_detected']} detected, "
+             f"{s['targets_captured']} captured, {s['targets_left']} left S",
+             f"  detections: {s['detections']} ({s['false_alarms']} not near a target)",
+             f"  collisions: {s['collisions']}",
+             '  distance driven: ' + ', '.join(
+                 f'pursuer_{i} {d:.2f} m' for i, d in s['distance_driven'].items())]
+
+    def at(v):
+        return '-' if v is None else f'{v:.2f} s'
+    for t in s['targets']:
+        by = '' if t['captured_by'] is None else f" by pursuer_{t['captured_by']}"
+        lines.append(f"  target_{t['id']}: entered {at(t['entered'])}, first detected "
+                     f"{at(t['first_detection'])}, {t['events']} detection events "
+                     f"({t['detections']} detections), captured {at(t['captured'])}{by}, "
+                     f"left {at(t['left'])}")
+    return '\n'.join(lines)
+
+
+def draw_run(scenario: Scenario, run: RunData, path: Path) -> None:
+    """Draw the run: workspace, obstacles, sensor discs, target tracks, pursuer paths."""
+    fig, ax = plt.subplots(figsize=(7, 7))
+    ax.add_patch(PolygonPatch(scenario.boundary, closed=True, fill=False, lw=2, color='k'))
+    for obs in scenario.obstacles:
+        ax.add_patch(PolygonPatch(obs, closed=True, color='0.3'))
+    colours = plt.cm.tab10(np.arange(len(scenario.pursuers)) % 10)
+    for i, spec in enumerate(scenario.pursuers):
+        path_i = run.pursuers.get(i)
+        c = colours[i]
+        start = (spec.x, spec.y) if path_i is None else path_i[0, 1:3]
+        ax.add_patch(Circle(start, spec.sensor_radius, color=c, alpha=0.12))
+        ax.add_patch(Circle(start, spec.sensor_radius, fill=False, color=c, lw=1))
+        if path_i is not None:
+            ax.plot(path_i[:, 1], path_i[:, 2], '-', color=c, lw=1.5)
+            ax.add_patch(Circle(path_i[-1, 1:3], spec.sensor_radius, fill=False, color=c,
+                                ls='--', lw=1))
+        ax.plot(*start, 's', color=c, ms=6)
+        ax.annotate(f'P{i}', start, xytext=(4, 4), textcoords='offset points', fontsize=8)
+    for tid, truth in run.targets.items():
+        ax.plot(truth[:, 1], truth[:, 2], 'r-', lw=1)
+        ax.annotate(f'T{tid}', truth[0, 1:3], xytext=(4, -10), textcoords='offset points',
+                    color='r', fontsize=8)
+        ax.annotate('', truth[-1, 1:3], truth[max(0, len(truth) - 5), 1:3],
+                    arrowprops={'arrowstyle': '->', 'color': 'r'})
+    if len(run.detections):
+        ax.plot(run.detections[:, 2], run.detections[:, 3], '.', color='orange', ms=2,
+                label='detections')
+    for cap in run.captures:
+        ax.plot(cap.x, cap.y, 'x', color='k', ms=10, mew=2)
+    for _, _, x, y in run.collisions:
+        ax.plot(x, y, '*', color='m', ms=12)
+    xs, ys = zip(*scenario.boundary)
+    ax.set_xlim(min(xs) - 0.3, max(xs) + 0.3)
+    ax.set_ylim(min(ys) - 0.3, max(ys) + 0.3)
+    ax.set_aspect('equal')
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.set_title(f'{scenario.name}: {run.end_time:.0f} s')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_report(scenario: Scenario, bag: Path, output: Path) -> Report:
+    """Read the bag, write ``summary.json``, ``summary.txt`` and ``run.png`` into ``output``."""
+    run = load_run(bag)
+    summary = summarize_run(scenario, run)
+    text = summary_text(summary)
+    (output / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')
+    (output / 'summary.txt').write_text(text + '\n')
+    figure = output / 'run.png'
+    draw_run(scenario, run, figure)
+    return Report(text, summary, figure)

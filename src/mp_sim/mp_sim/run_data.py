@@ -1,0 +1,98 @@
+"""A recorded run read back from its bag into numpy arrays, for analysis and figures.
+
+Only the bag is read (through the contract's codecs), so what is analysed is what was on
+the wire. Arrays are indexed by pursuer or target id; times are seconds of sim time.
+"""
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from mp_msgs_py import conversions as cv
+from mp_msgs_py import names
+from mp_sim.bag import messages
+
+
+@dataclass
+class RunData:
+    """Trajectories, detections and events of one run."""
+
+    pursuers: dict[int, np.ndarray] = field(default_factory=dict)
+    """Per pursuer, rows ``(t, x, y, theta, v, w)`` from its odometry."""
+    targets: dict[int, np.ndarray] = field(default_factory=dict)
+    """Per target, rows ``(t, x, y, vx, vy)`` from the ground truth."""
+    detections: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))
+    """Rows ``(t, sensor, x, y)``."""
+    captures: list = field(default_factory=list)
+    exits: list = field(default_factory=list)
+    collisions: list = field(default_factory=list)
+    """``(t, pursuer, x, y)`` each."""
+    end_time: float = 0.0
+
+
+def _topic_index(topic: str) -> int:
+    return names.parse_indexed(topic.lstrip('/'), names.PURSUER_PREFIX)
+
+
+def load_run(bag: Path) -> RunData:
+    """Read a run's bag into a :class:`RunData`."""
+    run = RunData()
+    pursuers: dict[int, list] = {}
+    targets: dict[int, list] = {}
+    dets = []
+    for topic, _, msg in messages(Path(bag)):
+        leaf = topic.rsplit('/', 1)[-1]
+        if topic.startswith(f'/{names.PURSUER_PREFIX}'):
+            i = _topic_index(topic)
+            if leaf == names.ODOM:
+                t, s = cv.state_from_odometry(msg)
+                pursuers.setdefault(i, []).append((t, s.x, s.y, s.theta, s.v, s.w))
+            elif leaf == names.DETECTIONS:
+                d = cv.detection_from_msg(msg, i)
+                dets.append((d.stamp, i, d.x, d.y))
+            elif leaf == names.CAPTURES:
+                run.captures.append(cv.capture_from_msg(msg, i))
+            elif leaf == names.COLLISIONS:
+                run.collisions.append((cv.time_from_msg(msg.header.stamp), i, msg.point.x,
+                                       msg.point.y))
+        elif topic == f'/{names.GROUND_TRUTH_TARGETS}':
+            s = cv.target_from_msg(msg)
+            targets.setdefault(s.target_id, []).append((s.stamp, s.x, s.y, s.vx, s.vy))
+        elif topic == f'/{names.TARGET_EXITS}':
+            run.exits.append(cv.target_from_msg(msg))
+        elif topic == names.CLOCK:
+            run.end_time = max(run.end_time, cv.time_from_msg(msg.clock))
+    run.pursuers = {i: np.array(v) for i, v in sorted(pursuers.items())}
+    run.targets = {i: np.array(v) for i, v in sorted(targets.items())}
+    if dets:
+        run.detections = np.array(sorted(dets))
+    return run
+
+
+def attribute_detections(run: RunData, gate: float) -> dict[int, np.ndarray]:
+    """Return, per target, the detections within ``gate`` metres of its true position then.
+
+    Evaluation only: it uses the ground truth, which no node of the system may use.
+    """
+    out: dict[int, np.ndarray] = {}
+    for tid, truth in run.targets.items():
+        if not len(run.detections):
+            out[tid] = np.empty((0, 4))
+            continue
+        t = run.detections[:, 0]
+        inside = (t >= truth[0, 0] - 1e-9) & (t <= truth[-1, 0] + 1e-9)
+        d = run.detections[inside]
+        x = np.interp(d[:, 0], truth[:, 0], truth[:, 1])
+        y = np.interp(d[:, 0], truth[:, 0], truth[:, 2])
+        out[tid] = d[np.hypot(d[:, 2] - x, d[:, 3] - y) <= gate]
+    return out
+
+
+def detection_events(dets: np.ndarray, period: float) -> int:
+    """Count events in one target's detections: runs of samples by one sensor, no gap."""
+    events = 0
+    for sensor in np.unique(dets[:, 1]) if len(dets) else []:
+        t = np.sort(dets[dets[:, 1] == sensor, 0])
+        events += 1 + int(np.sum(np.diff(t) > 1.5 * period))
+    return events

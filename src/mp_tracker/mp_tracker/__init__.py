@@ -1,0 +1,1 @@
+"""Marco Polo tracker: see the package description."""

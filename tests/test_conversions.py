@@ -1,0 +1,136 @@
+"""Round trips of every codec between domain types and standard messages."""
+
+import math
+
+from hypothesis import given
+from hypothesis import strategies as st
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+
+from mp_msgs_py import conversions as cv
+from mp_msgs_py import names
+from mp_msgs_py.domain import Capture, Collision, Detection, TargetState, UnicycleState
+
+coord = st.floats(-1e4, 1e4, allow_nan=False)
+angle = st.floats(-math.pi + 1e-9, math.pi, allow_nan=False)
+stamp = st.floats(0.0, 1e6, allow_nan=False)
+positive = st.floats(1e-6, 1e3, allow_nan=False)
+
+
+def wire(msg):
+    """Send a message through CDR, as DDS does, and back."""
+    return deserialize_message(serialize_message(msg), type(msg))
+
+
+@given(st.integers(0, 10**15))  # 10^6 s: float seconds keep 1 ns up to there
+def test_time_round_trip_exact_to_the_nanosecond(ns):
+    t = ns * 1e-9
+    msg = cv.time_to_msg(t)
+    assert 0 <= msg.nanosec < 10**9
+    assert abs(cv.nanoseconds(cv.time_from_msg(msg)) - ns) <= 1  # float seconds: 1 ns
+
+
+@pytest.mark.parametrize('bad', [-1.0, math.nan, math.inf])
+def test_time_rejects_negative_and_non_finite(bad):
+    with pytest.raises(ValueError):
+        cv.time_to_msg(bad)
+
+
+@given(angle)
+def test_yaw_quaternion_round_trip(yaw):
+    q = cv.yaw_to_quaternion(yaw)
+    assert math.isclose(q.x**2 + q.y**2 + q.z**2 + q.w**2, 1.0, rel_tol=1e-12)
+    back = cv.quaternion_to_yaw(q)
+    assert abs(math.remainder(back - yaw, 2 * math.pi)) < 1e-9
+
+
+@given(coord, coord)
+def test_twist_round_trip(v, w):
+    assert cv.twist_from_msg(wire(cv.twist_to_msg(v, w))) == (v, w)
+
+
+@given(coord, coord, angle, coord, coord, stamp)
+def test_odometry_round_trip(x, y, th, v, w, t):
+    msg = wire(cv.odometry_from_state(UnicycleState(x, y, th, v, w), t, 'pursuer_3/base_link'))
+    assert msg.header.frame_id == names.MAP_FRAME
+    assert msg.child_frame_id == 'pursuer_3/base_link'
+    t2, s = cv.state_from_odometry(msg)
+    assert abs(t2 - t) < 1e-9 * max(1.0, t)
+    assert (s.x, s.y, s.v, s.w) == (x, y, v, w)
+    assert abs(math.remainder(s.theta - th, 2 * math.pi)) < 1e-9
+
+
+@given(stamp, st.integers(0, 50), coord, coord, positive, st.floats(-0.5, 0.5), positive)
+def test_detection_round_trip(t, sensor, x, y, sxx, rho, syy):
+    sxy = rho * math.sqrt(sxx * syy)
+    det = Detection(t, sensor, x, y, (sxx, sxy, sxy, syy))
+    msg = wire(cv.detection_to_msg(det))
+    cov = msg.pose.covariance
+    assert cov[35] == cv.UNKNOWN_VARIANCE  # yaw unknown, shown as such by ros2 topic echo
+    assert cov[14] == 0.0  # planar: z known
+    back = cv.detection_from_msg(msg, sensor)
+    assert (back.sensor, back.x, back.y, back.covariance) == (sensor, x, y, det.covariance)
+    assert abs(back.stamp - t) < 1e-9 * max(1.0, t)
+
+
+@given(st.integers(0, 10**6), stamp, coord, coord, positive, angle)
+def test_target_round_trip(tid, t, x, y, speed, heading):
+    target = TargetState(tid, t, x, y, speed * math.cos(heading), speed * math.sin(heading))
+    msg = wire(cv.target_to_msg(target))
+    assert msg.child_frame_id == f'target_{tid}'
+    assert math.isclose(msg.twist.twist.linear.x, speed, rel_tol=1e-12)
+    back = cv.target_from_msg(msg)
+    assert (back.target_id, back.x, back.y) == (tid, x, y)
+    assert math.isclose(back.vx, target.vx, rel_tol=1e-9, abs_tol=1e-9 * speed)
+    assert math.isclose(back.vy, target.vy, rel_tol=1e-9, abs_tol=1e-9 * speed)
+
+
+def test_capture_round_trip():
+    cap = Capture(12.5, 3, 1, 4.0, -2.0)
+    msg = wire(cv.capture_to_msg(cap, TargetState(3, 12.5, 4.0, -2.0, 0.1, 0.2)))
+    assert cv.capture_from_msg(msg, 1) == cap
+
+
+def test_collision_message_holds_place_and_time():
+    msg = wire(cv.collision_to_msg(Collision(3.25, 2, 'obstacle_1', 1.5, 2.5)))
+    assert (msg.point.x, msg.point.y, cv.time_from_msg(msg.header.stamp)) == (1.5, 2.5, 3.25)
+    assert msg.header.frame_id == names.MAP_FRAME
+
+
+@given(st.lists(st.tuples(coord, coord), min_size=0, max_size=20), stamp)
+def test_path_round_trip(points, t):
+    msg = wire(cv.path_to_msg(t, points))
+    t2, back = cv.path_from_msg(msg)
+    assert back == points
+    assert abs(t2 - t) < 1e-9 * max(1.0, t)
+
+
+def test_path_poses_face_the_next_waypoint():
+    msg = cv.path_to_msg(0.0, [(0, 0), (0, 1), (1, 1)])
+    yaws = [cv.quaternion_to_yaw(p.pose.orientation) for p in msg.poses]
+    assert yaws == pytest.approx([math.pi / 2, 0.0, 0.0])
+
+
+def test_clock_message():
+    assert cv.time_from_msg(cv.clock_msg(1.25).clock) == 1.25
+
+
+@pytest.mark.parametrize('name,prefix,index', [
+    ('pursuer_0', 'pursuer_', 0), ('pursuer_12/odom', 'pursuer_', 12),
+    ('target_7', 'target_', 7)])
+def test_parse_indexed(name, prefix, index):
+    assert names.parse_indexed(name, prefix) == index
+
+
+@pytest.mark.parametrize('name', ['pursuer_', 'pursuer_x', 'target_1', 'pursuer_-1'])
+def test_parse_indexed_rejects(name):
+    with pytest.raises(ValueError):
+        names.parse_indexed(name, 'pursuer_')
+
+
+def test_topic_names_are_relative_except_clock():
+    assert names.pursuer_topic(2, names.CMD_VEL) == 'pursuer_2/cmd_vel'
+    for topic in (names.CMD_VEL, names.ODOM, names.DETECTIONS, names.GROUND_TRUTH_TARGETS,
+                  names.TARGET_EXITS, names.WORLD_MARKERS, names.SIM_MARKERS):
+        assert not topic.startswith('/')
+    assert names.CLOCK == '/clock'
