@@ -43,7 +43,7 @@ def exit_time(boundary: np.ndarray, x: float, y: float, vx: float, vy: float) ->
     normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1)  # outward for CCW order
     rate = normal @ np.array([vx, vy])
     slack = np.einsum('ij,ij->i', normal, a) - normal @ np.array([x, y])
-    with np.errstate(divide='ignore'):
+    with np.errstate(divide='ignore', over='ignore'):
         times = np.where(rate > 1e-15, np.maximum(slack, 0.0) / np.where(rate > 0, rate, 1.0),
                          np.inf)
     return float(times.min())
