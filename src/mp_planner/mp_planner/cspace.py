@@ -1,0 +1,83 @@
+"""Configuration space of a pursuer: C-obstacles, free space and C-targets (shapely).
+
+The platform is a square that rotates, so its orientation-free, conservative footprint is
+the circumscribed disc of radius rho. Growing a polygon by a disc makes circular arcs at
+its convex vertices; they are approximated by polygons with ``quad_segs`` segments per
+quarter circle, each arc of angle at most pi / 2 / quad_segs:
+
+- C-obstacles are grown by rho / cos(pi / (4 quad_segs)), so the polygon *circumscribes* the
+  true arcs: it contains the true C-obstacle and exceeds it by at most
+  ``rho * (1 / cos(pi / (4 quad_segs)) - 1)`` (safe: never too small).
+- C-targets use shapely's inscribed arcs: the polygon lies inside the true C-target and
+  misses at most ``r * (1 - cos(pi / (4 quad_segs)))`` of it (safe: every configuration in
+  it does see the track).
+
+The boundary of S is shrunk by rho; for a convex S the result is exact.
+"""
+
+import math
+from typing import Iterable, Optional, Sequence
+
+from shapely.geometry import LineString, MultiPolygon, Polygon
+from shapely.geometry.base import BaseGeometry
+from shapely.ops import unary_union
+
+DEFAULT_QUAD_SEGS = 8
+
+
+def outer_arc_error(radius: float, quad_segs: int = DEFAULT_QUAD_SEGS) -> float:
+    """Return how far a circumscribed polygonal arc of ``radius`` strays outside the arc."""
+    return radius * (1.0 / math.cos(math.pi / (4 * quad_segs)) - 1.0)
+
+
+def inner_arc_error(radius: float, quad_segs: int = DEFAULT_QUAD_SEGS) -> float:
+    """Return how far an inscribed polygonal arc of ``radius`` falls inside the arc."""
+    return radius * (1.0 - math.cos(math.pi / (4 * quad_segs)))
+
+
+def c_obstacles(obstacles: Iterable[Sequence[Sequence[float]]], platform_radius: float,
+                quad_segs: int = DEFAULT_QUAD_SEGS) -> list[Polygon]:
+    """Return each obstacle grown by the platform disc (conservatively, see module doc)."""
+    grow = platform_radius / math.cos(math.pi / (4 * quad_segs))
+    return [Polygon(o).buffer(grow, quad_segs=quad_segs) for o in obstacles]
+
+
+def free_space(boundary: Sequence[Sequence[float]], obstacles: Iterable[Sequence],
+               platform_radius: float, quad_segs: int = DEFAULT_QUAD_SEGS) -> BaseGeometry:
+    """Return C_free: S shrunk by the platform radius, minus the C-obstacles."""
+    inner = Polygon(boundary).buffer(-platform_radius, join_style='mitre')
+    grown = c_obstacles(obstacles, platform_radius, quad_segs)
+    return inner.difference(unary_union(grown)) if grown else inner
+
+
+def hypothesis_region(points: Sequence[Sequence[float]], half_width: float = 0.0) -> BaseGeometry:
+    """Return a track hypothesis as geometry: its polyline (or point) widened by its uncertainty.
+
+    ``points`` are along the hypothesised rest of the track inside S; ``half_width`` > 0 makes
+    it a band (the track's uncertainty) instead of a thin line.
+    """
+    line = LineString(points) if len(points) > 1 else LineString([points[0], points[0]])
+    return line.buffer(half_width, quad_segs=DEFAULT_QUAD_SEGS) if half_width > 0 else line
+
+
+def c_target(track: BaseGeometry, sensor_radius: float,
+             clip: Optional[BaseGeometry] = None,
+             quad_segs: int = DEFAULT_QUAD_SEGS) -> BaseGeometry:
+    """Return the C-target of a track for a sensor of ``sensor_radius``.
+
+    Configurations whose disc meets the track (inscribed arcs: see the module doc). Give
+    :func:`mp_planner.decomposition.decompose` the unclipped region: it clips it to the free
+    space exactly, where an overlay here would copy the obstacles' boundaries (to rounding)
+    into it. ``clip`` (for example S or C_free) is for display and areas.
+    """
+    grown = track.buffer(sensor_radius, quad_segs=quad_segs)
+    return grown if clip is None else grown.intersection(clip)
+
+
+def polygons(geom: BaseGeometry) -> list[Polygon]:
+    """Return the polygons of a (multi)polygon or collection, dropping lower dimensions."""
+    if isinstance(geom, Polygon):
+        return [geom] if not geom.is_empty else []
+    if isinstance(geom, MultiPolygon):
+        return [g for g in geom.geoms if not g.is_empty]
+    return [g for part in getattr(geom, 'geoms', []) for g in polygons(part)]
