@@ -11,7 +11,7 @@ lie in S, otherwise the corners where the circle crosses the boundary or vertice
 the disc (all headings when b is in the disc). One sweep over the sorted interval ends gives
 the measure of headings covered at least k times; P_S^k is that measure over pi, averaged
 along the perimeter. The average is a composite Gauss-Legendre quadrature on each edge;
-:func:`track_coverage` with ``tol`` doubles the panels until two estimates agree to ``tol``.
+:func:`track_coverage` with ``tol`` doubles the panels until the estimate is within ``tol``.
 """
 
 from dataclasses import dataclass
@@ -33,15 +33,18 @@ class PerimeterRule:
 
 
 @lru_cache(maxsize=32)
-def _rule_cached(boundary: tuple, panels_per_metre: float) -> PerimeterRule:
+def _rule_cached(boundary: tuple, panels_per_metre: float,
+                 breaks: tuple = ()) -> PerimeterRule:
     a = np.asarray(boundary, dtype=float)
     b = np.roll(a, -1, axis=0)
     g, gw = np.polynomial.legendre.leggauss(GAUSS_ORDER)
     pts, nrm, wts = [], [], []
     lengths = np.hypot(*(b - a).T)
-    for p, q, length in zip(a, b, lengths):
-        panels = max(1, int(np.ceil(length * panels_per_metre)))
-        edges = np.linspace(0.0, 1.0, panels + 1)
+    for e, (p, q, length) in enumerate(zip(a, b, lengths)):
+        cuts = sorted({0.0, 1.0, *[u for edge, u in breaks if edge == e and 0.0 < u < 1.0]})
+        edges = np.concatenate([np.linspace(u0, u1, max(1, int(np.ceil(
+            (u1 - u0) * length * panels_per_metre))) + 1)[:-1] for u0, u1 in
+            zip(cuts, cuts[1:])] + [np.array([1.0])])
         mid, half = 0.5 * (edges[1:] + edges[:-1]), 0.5 * (edges[1:] - edges[:-1])
         u = (mid[:, None] + half[:, None] * g[None, :]).ravel()
         pts.append(p + u[:, None] * (q - p))
@@ -52,28 +55,57 @@ def _rule_cached(boundary: tuple, panels_per_metre: float) -> PerimeterRule:
     return PerimeterRule(np.concatenate(pts), np.concatenate(nrm), w / w.sum())
 
 
-def perimeter_rule(boundary: np.ndarray, panels_per_metre: float = 4.0) -> PerimeterRule:
-    """Return the quadrature rule of a CCW convex boundary (cached per boundary and density)."""
+def perimeter_rule(boundary: np.ndarray, panels_per_metre: float = 4.0,
+                   breaks: tuple = ()) -> PerimeterRule:
+    """Return the quadrature rule of a CCW convex boundary (cached).
+
+    ``breaks`` are ``(edge, u)`` points where panels must end: where the integrand is not
+    smooth (an entry point crossing a circle), so each panel sees a smooth function.
+    """
     return _rule_cached(tuple(map(tuple, np.asarray(boundary, dtype=float))),
-                        float(panels_per_metre))
+                        float(panels_per_metre), tuple(breaks))
 
 
-def _corners(boundary: np.ndarray, centre: np.ndarray, r: float) -> np.ndarray:
-    """Return where circle (centre, r) crosses the boundary, and S's vertices inside it."""
+def _crossings(boundary: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> tuple:
+    """Return ``(edge, u)`` of every point where a circle crosses the boundary."""
     a = np.asarray(boundary, dtype=float)
-    b = np.roll(a, -1, axis=0)
-    out = [v for v in a if np.hypot(*(v - centre)) <= r]
-    for p, q in zip(a, b):
-        d = q - p
-        f = p - centre
-        qa, qb, qc = d @ d, 2.0 * f @ d, f @ f - r * r
+    d = np.roll(a, -1, axis=0) - a
+    out = []
+    for c, r in zip(np.asarray(centres, dtype=float).reshape(-1, 2), radii):
+        f = a - c
+        qa = np.einsum('ej,ej->e', d, d)
+        qb = 2.0 * np.einsum('ej,ej->e', f, d)
+        qc = np.einsum('ej,ej->e', f, f) - r * r
         disc = qb * qb - 4.0 * qa * qc
-        if disc < 0.0:
-            continue
-        for t in ((-qb - np.sqrt(disc)) / (2 * qa), (-qb + np.sqrt(disc)) / (2 * qa)):
-            if 0.0 <= t <= 1.0:
-                out.append(p + t * d)
-    return np.array(out).reshape(-1, 2)
+        for e in np.flatnonzero(disc > 0.0):
+            for u in ((-qb[e] - np.sqrt(disc[e])) / (2 * qa[e]),
+                      (-qb[e] + np.sqrt(disc[e])) / (2 * qa[e])):
+                if 0.0 < u < 1.0:
+                    out.append((int(e), float(u)))
+    return tuple(sorted(out))
+
+
+def _corners(boundary: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """Return, per disc, where its circle crosses the boundary and S's vertices inside it.
+
+    Shape (discs, 3 * edges, 2), NaN where there is no such point.
+    """
+    a = np.asarray(boundary, dtype=float)
+    d = np.roll(a, -1, axis=0) - a  # (E, 2)
+    f = a[None, :, :] - centres[:, None, :]  # (n, E, 2)
+    qa = np.einsum('ej,ej->e', d, d)[None, :]
+    qb = 2.0 * np.einsum('nej,ej->ne', f, d)
+    qc = np.einsum('nej,nej->ne', f, f) - (radii ** 2)[:, None]
+    disc = qb * qb - 4.0 * qa * qc
+    root = np.sqrt(np.maximum(disc, 0.0))
+    out = []
+    for t in ((-qb - root) / (2 * qa), (-qb + root) / (2 * qa)):
+        ok = (disc >= 0.0) & (t >= 0.0) & (t <= 1.0)
+        pts = a[None, :, :] + t[..., None] * d[None, :, :]
+        out.append(np.where(ok[..., None], pts, np.nan))
+    inside = qc <= 0.0  # vertex a_e within the disc
+    out.append(np.where(inside[..., None], np.broadcast_to(a, f.shape), np.nan))
+    return np.concatenate(out, axis=1)
 
 
 def _inside(boundary: np.ndarray, pts: np.ndarray, eps: float = 1e-9) -> np.ndarray:
@@ -86,11 +118,10 @@ def _inside(boundary: np.ndarray, pts: np.ndarray, eps: float = 1e-9) -> np.ndar
     return np.all(cross >= -eps * scale, axis=-1)
 
 
-def _directions(rule: PerimeterRule, points: np.ndarray) -> np.ndarray:
-    """Return the directions of ``points`` from each node, relative to its inward normal."""
-    w = points[None, :, :] - rule.points[:, None, :]
-    ang = np.arctan2(w[..., 1], w[..., 0]) - rule.normals[:, None]
-    return np.clip((ang + np.pi) % (2 * np.pi) - np.pi, -HALF_PI, HALF_PI)
+def _relative(w: np.ndarray, cos_n: np.ndarray, sin_n: np.ndarray) -> np.ndarray:
+    """Return the angle of vectors ``w`` (..., 2) from the inward normal, in (-pi, pi]."""
+    return np.arctan2(w[..., 1] * cos_n - w[..., 0] * sin_n,
+                      w[..., 0] * cos_n + w[..., 1] * sin_n)
 
 
 def heading_intervals(boundary: np.ndarray, rule: PerimeterRule, centres: np.ndarray,
@@ -99,32 +130,40 @@ def heading_intervals(boundary: np.ndarray, rule: PerimeterRule, centres: np.nda
 
     Angles are relative to the inward normal, in [-pi/2, pi/2]; an empty interval has lo > hi.
     """
-    b = rule.points[:, None, :]
-    c = np.asarray(centres, dtype=float).reshape(-1, 2)[None, :, :]
-    r = np.asarray(radii, dtype=float)[None, :]
-    v = c - b
+    centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+    radii = np.asarray(radii, dtype=float)
+    v = centres[None, :, :] - rule.points[:, None, :]
     dist = np.hypot(v[..., 0], v[..., 1])
     normal = rule.normals[:, None]
-    phi = np.arctan2(v[..., 1], v[..., 0]) - normal
-    phi = (phi + np.pi) % (2 * np.pi) - np.pi
-    outside = dist > r
-    alpha = np.arcsin(np.clip(np.where(outside, r / np.maximum(dist, 1e-300), 1.0), 0.0, 1.0))
+    cos_n, sin_n = np.cos(normal), np.sin(normal)
+    phi = _relative(v, cos_n, sin_n)
+    outside = dist > radii[None, :]
+    alpha = np.arcsin(np.where(outside, radii[None, :] / np.maximum(dist, 1e-300), 1.0))
     lo, hi = phi - alpha, phi + alpha
-    # Discs that stick out of S: replace an invalid tangent by the corners' extreme angles.
-    tangent_len = np.sqrt(np.maximum(dist * dist - r * r, 0.0))
-    for i in range(c.shape[1]):
-        corners = _corners(boundary, c[0, i], r[0, i])
-        if not len(corners):
-            continue
-        # Candidates for the extreme directions: each tangent point that lies in S, and
-        # every corner; the interval runs from the smallest to the largest.
-        cands = [_directions(rule, corners)]
-        for ang in (lo[:, i], hi[:, i]):
-            touch = rule.points + tangent_len[:, i, None] * np.stack(
-                [np.cos(ang + rule.normals), np.sin(ang + rule.normals)], axis=1)
-            cands.append(np.where(_inside(boundary, touch), ang, np.nan)[:, None])
-        cands = np.concatenate(cands, axis=1)
-        lo[:, i], hi[:, i] = np.nanmin(cands, axis=1), np.nanmax(cands, axis=1)
+    corners = _corners(boundary, centres, radii)
+    stick = np.any(~np.isnan(corners[..., 0]), axis=1)
+    if stick.any():
+        # A disc that sticks out of S: the interval runs between the extreme directions of
+        # D ∩ S, among its tangent points that lie in S and its corners.
+        idx = np.flatnonzero(stick)
+        tangent = np.sqrt(np.maximum(dist[:, idx] ** 2 - radii[idx] ** 2, 0.0))
+        cands = []
+        for ang in (lo[:, idx], hi[:, idx]):
+            touch = rule.points[:, None, :] + tangent[..., None] * np.stack(
+                [np.cos(ang + normal), np.sin(ang + normal)], axis=-1)
+            cands.append(np.where(_inside(boundary, touch), ang, np.nan)[..., None])
+        # Keep only as many corner slots as the disc with the most corners needs.
+        pts = corners[idx]
+        order = np.argsort(np.isnan(pts[..., 0]), axis=1, kind='stable')
+        pts = np.take_along_axis(pts, order[..., None], axis=1)
+        pts = pts[:, :int(np.max(np.sum(~np.isnan(pts[..., 0]), axis=1)))]
+        w = pts[None, :, :, :] - rule.points[:, None, None, :]
+        cands.append(np.clip(_relative(w, cos_n[..., None], sin_n[..., None]),
+                             -HALF_PI, HALF_PI))
+        cands = np.concatenate(cands, axis=2)
+        with np.errstate(invalid='ignore'):
+            lo[:, idx] = np.nanmin(cands, axis=2)
+            hi[:, idx] = np.nanmax(cands, axis=2)
     lo = np.where(outside, np.maximum(lo, -HALF_PI), -HALF_PI)
     hi = np.where(outside, np.minimum(hi, HALF_PI), HALF_PI)
     return lo, hi
@@ -150,7 +189,9 @@ def track_coverage(boundary: np.ndarray, centres: np.ndarray, radii: np.ndarray,
     """Return P_S^k of discs ``(centres, radii)`` in the CCW convex ``boundary``.
 
     With ``tol``, the quadrature is refined (panels doubled) until two successive values
-    differ by less than ``tol``; the finer value is returned.
+    differ by less than ``tol / 4``, and the finer is returned: where the integrand has kinks
+    (a disc's tangent leaving S) the rule converges at second order, so the error left is
+    about a third of that last difference, well inside ``tol``.
     """
     centres = np.asarray(centres, dtype=float).reshape(-1, 2)
     if len(centres) < k:
@@ -158,17 +199,19 @@ def track_coverage(boundary: np.ndarray, centres: np.ndarray, radii: np.ndarray,
     value = _coverage(boundary, centres, radii, k, panels_per_metre)
     if tol is None:
         return value
+    breaks = _crossings(boundary, centres, radii)
+    value = _coverage(boundary, centres, radii, k, panels_per_metre, breaks)
     for _ in range(12):
         panels_per_metre *= 2.0
-        finer = _coverage(boundary, centres, radii, k, panels_per_metre)
-        if abs(finer - value) < tol:
+        finer = _coverage(boundary, centres, radii, k, panels_per_metre, breaks)
+        if abs(finer - value) < 0.25 * tol:
             return finer
         value = finer
     return value
 
 
-def _coverage(boundary, centres, radii, k, panels_per_metre) -> float:
-    rule = perimeter_rule(boundary, panels_per_metre)
+def _coverage(boundary, centres, radii, k, panels_per_metre, breaks=()) -> float:
+    rule = perimeter_rule(boundary, panels_per_metre, breaks)
     lo, hi = heading_intervals(boundary, rule, centres, radii)
     return float(rule.weights @ covered_measure(lo, hi, k) / np.pi)
 
@@ -206,3 +249,72 @@ def coverage_monte_carlo(boundary: np.ndarray, centres: np.ndarray, radii: np.nd
     seen = hit.sum(axis=1) >= k
     p = seen.mean()
     return float(p), float(np.sqrt(max(p * (1 - p), 1e-300) / samples))
+
+
+def coverage_batch(boundary: np.ndarray, configurations: np.ndarray, radii: np.ndarray, k: int,
+                   panels_per_metre: float = 2.0) -> np.ndarray:
+    """Return P_S^k of many configurations at once: ``configurations`` is (C, n, 2)."""
+    conf = np.asarray(configurations, dtype=float)
+    count, n = conf.shape[:2]
+    if n < k:
+        return np.zeros(count)
+    rule = perimeter_rule(boundary, panels_per_metre)
+    lo, hi = heading_intervals(boundary, rule, conf.reshape(-1, 2), np.tile(radii, count))
+    m = len(rule.weights)
+    lo = lo.reshape(m, count, n).transpose(1, 0, 2).reshape(count * m, n)
+    hi = hi.reshape(m, count, n).transpose(1, 0, 2).reshape(count * m, n)
+    measure = covered_measure(lo, hi, k).reshape(count, m)
+    return measure @ rule.weights / np.pi
+
+
+def _measure_with_one_more(lo: np.ndarray, hi: np.ndarray, k: int, a: np.ndarray,
+                           b: np.ndarray) -> np.ndarray:
+    """Return, per (candidate, node), the >= k measure once interval [a, b] joins ``lo, hi``.
+
+    ``lo, hi`` (nodes, n) are fixed; ``a, b`` (candidates, nodes). Adding one interval
+    raises the count by one on [a, b], so the new measure is the old one plus the measure of
+    [a, b] where exactly k - 1 of the others overlap: a difference of one cumulative
+    function, piecewise linear between the sorted ends of the others, evaluated at b and a.
+    """
+    m = lo.shape[0]
+    valid = hi > lo
+    ends = np.concatenate([np.full((m, 1), -HALF_PI), np.where(valid, lo, -HALF_PI),
+                           np.where(valid, hi, -HALF_PI), np.full((m, 1), HALF_PI)], axis=1)
+    delta = np.concatenate([np.zeros((m, 1), np.int64), valid.astype(np.int64),
+                            -valid.astype(np.int64), np.zeros((m, 1), np.int64)], axis=1)
+    order = np.argsort(ends, axis=1, kind='stable')
+    ends = np.take_along_axis(ends, order, axis=1)
+    count = np.cumsum(np.take_along_axis(delta, order, axis=1), axis=1)[:, :-1]
+    seg = np.diff(ends, axis=1)
+    base = np.sum(seg * (count >= k), axis=1)
+    ind = (count == k - 1).astype(float)
+    cum = np.concatenate([np.zeros((m, 1)), np.cumsum(seg * ind, axis=1)], axis=1)
+
+    def f(x: np.ndarray) -> np.ndarray:
+        j = np.sum(ends[None, :, 1:-1] <= x[..., None], axis=2)  # segment of x
+        rows = np.arange(m)[None, :]
+        return cum[rows, j] + (x - ends[rows, j]) * ind[rows, j]
+    a = np.clip(a, -HALF_PI, HALF_PI)
+    b = np.clip(b, -HALF_PI, HALF_PI)
+    return base[None, :] + np.where(b > a, f(b) - f(a), 0.0)
+
+
+def coverage_gains(boundary: np.ndarray, centres: np.ndarray, radii: np.ndarray, k: int,
+                   index: int, candidates: np.ndarray,
+                   panels_per_metre: float = 2.0) -> np.ndarray:
+    """Return P_S^k with sensor ``index`` moved to each candidate, minus P_S^k now.
+
+    The other sensors' intervals are swept once; each candidate then costs two lookups
+    (see ``_measure_with_one_more``), not a sort.
+    """
+    centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+    cand = np.asarray(candidates, dtype=float).reshape(-1, 2)
+    if len(centres) < k or not len(cand):
+        return np.zeros(len(cand))
+    rule = perimeter_rule(boundary, panels_per_metre)
+    lo, hi = heading_intervals(boundary, rule, centres, radii)
+    now = float(rule.weights @ covered_measure(lo, hi, k) / np.pi)
+    others = [i for i in range(len(centres)) if i != index]
+    c_lo, c_hi = heading_intervals(boundary, rule, cand, np.full(len(cand), radii[index]))
+    measure = _measure_with_one_more(lo[:, others], hi[:, others], k, c_lo.T, c_hi.T)
+    return measure @ rule.weights / np.pi - now

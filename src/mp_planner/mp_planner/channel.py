@@ -1,0 +1,158 @@
+"""Rewards on the cell graph and the channel that maximises their sum (notes, section 5).
+
+The reward of entering cell r from cell l is ``R = w1 P_R(r) + w2 dP(l, r) - w3 d(l, r)``:
+``P_R`` credits an observation cell of a partially observed track, once per track and
+channel (the first of its cells entered: how many cells a C-target is cut into depends on the
+decomposition, not on the target); ``dP`` is the change of track coverage when this pursuer's
+sensor moves from l's centroid to r's; ``d`` is the distance between the centroids (the
+pursuer's own position stands for the start cell's). Along a channel the ``dP`` terms
+telescope, so its reward is ``w1 |credited tracks| + w2 gain(last cell) - w3 length``.
+
+:func:`best_channel` returns the simple path of maximum reward. It is a best-first
+branch-and-bound over simple paths (A* with an admissible heuristic): the bound of a partial
+path is the exact optimum of the relaxation in which cells may be revisited, computed once
+for every (cell, credited set) state by a multi-source Dijkstra over the reversed product
+graph (edge costs ``w3 d >= 0``). The search stops when no open path's bound exceeds the
+best reward found, which is then the maximum.
+"""
+
+from dataclasses import dataclass
+import heapq
+import itertools
+import math
+from typing import Mapping, Sequence
+
+import networkx as nx
+
+MAX_CREDITED_TRACKS = 8
+"""Tracks beyond this many are not credited (the product graph has 2^m layers)."""
+
+
+@dataclass(frozen=True)
+class Weights:
+    """The reward weights w1 (observation), w2 (coverage gain), w3 (distance)."""
+
+    w1: float = 1.0
+    w2: float = 1.0
+    w3: float = 1.0
+
+
+@dataclass(frozen=True)
+class Channel:
+    """A channel: the cells in order, the tracks it credits, its length and reward."""
+
+    cells: tuple[int, ...]
+    credited: frozenset
+    length: float
+    reward: float
+
+
+def _distance(a: Sequence[float], b: Sequence[float]) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
+
+
+def channel_reward(graph: nx.Graph, cells: Sequence[int], start_xy: Sequence[float],
+                   gain: Mapping[int, float], observe: Mapping[int, frozenset],
+                   weights: Weights) -> float:
+    """Return the reward of a channel as the sum of its arcs' rewards (eq. 19, no shortcut).
+
+    ``gain[c]`` is P_S^k with this sensor at c's centroid minus P_S^k now (the start cell's
+    gain is 0: the sensor is where it is); ``observe[c]`` the partially observed tracks whose
+    C-target contains c.
+    """
+    total, seen = 0.0, set()
+    prev_xy, prev_gain = start_xy, 0.0
+    for c in cells[1:]:
+        xy = graph.nodes[c]['centroid']
+        new = set(observe.get(c, frozenset())) - seen
+        seen |= new
+        total += weights.w1 * len(new) + weights.w2 * (gain[c] - prev_gain) \
+            - weights.w3 * _distance(prev_xy, xy)
+        prev_xy, prev_gain = xy, gain[c]
+    return total
+
+
+def best_channel(graph: nx.Graph, start: int, start_xy: Sequence[float],
+                 gain: Mapping[int, float], observe: Mapping[int, frozenset],
+                 weights: Weights) -> Channel:
+    """Return the simple path from ``start`` of maximum reward (see the module doc)."""
+    tracks = sorted(set().union(*observe.values()) if observe else set())[:MAX_CREDITED_TRACKS]
+    bit = {j: 1 << i for i, j in enumerate(tracks)}
+    component = nx.node_connected_component(graph, start)
+    mask = {c: sum(bit[j] for j in observe.get(c, ()) if j in bit) for c in component}
+    xy = {c: graph.nodes[c]['centroid'] for c in component}
+    xy_start = tuple(start_xy)
+    w1, w2, w3 = weights.w1, weights.w2, weights.w3
+    g = {c: (0.0 if c == start else gain[c]) for c in component}
+
+    def arc(a: int, b: int) -> float:
+        return _distance(xy_start if a == start else xy[a], xy[b])
+
+    def terminal(c: int, m: int) -> float:
+        return w1 * bin(m).count('1') + w2 * g[c]
+
+    # bound[(c, m)] = max over walks from (c, m) to (t, M) of terminal(t, M) - w3 dist.
+    full = (1 << len(tracks)) - 1
+    label = {}
+    heap = []
+    for c in component:
+        for m in range(full + 1):
+            label[(c, m)] = -terminal(c, m)
+            heap.append((label[(c, m)], c, m))
+    heapq.heapify(heap)
+    done = set()
+    while heap:
+        lab, c2, m2 = heapq.heappop(heap)
+        if (c2, m2) in done or lab > label[(c2, m2)]:
+            continue
+        done.add((c2, m2))
+        if m2 & mask[c2] != mask[c2]:
+            continue  # no walk enters c2 without crediting its tracks
+        fixed, free_bits = m2 & ~mask[c2], m2 & mask[c2]
+        for c in graph.neighbors(c2):
+            cost = lab + w3 * arc(c, c2)
+            sub = free_bits
+            while True:  # every m with m | mask[c2] == m2
+                m = fixed | sub
+                if cost < label[(c, m)]:
+                    label[(c, m)] = cost
+                    heapq.heappush(heap, (cost, c, m))
+                if sub == 0:
+                    break
+                sub = (sub - 1) & free_bits
+
+    best = Channel((start,), frozenset(), 0.0, w2 * g[start])
+    tie = itertools.count()
+    open_paths = [(label[(start, 0)], 0, next(tie), (start,), 0, 0.0)]
+    while open_paths:
+        neg_bound, _, _, path, m, length = heapq.heappop(open_paths)
+        if -neg_bound <= best.reward + 1e-12:
+            break
+        last = path[-1]
+        for n in graph.neighbors(last):
+            if n in path:
+                continue
+            m2 = m | mask[n]
+            l2 = length + arc(last, n)
+            value = terminal(n, m2) - w3 * l2
+            if value > best.reward + 1e-12:
+                best = Channel(path + (n,), frozenset(j for j in tracks if m2 & bit[j]), l2,
+                               value)
+            bound = -label[(n, m2)] - w3 * l2
+            if bound > best.reward + 1e-12:
+                # Deeper paths first among equal bounds: with w3 = 0 all bounds tie.
+                heapq.heappush(open_paths, (-bound, -len(path), next(tie), path + (n,), m2,
+                                            l2))
+    return best
+
+
+def channel_waypoints(graph: nx.Graph, cells: Sequence[int]) -> list[tuple[float, float]]:
+    """Return the waypoints of a channel: each shared edge's midpoint, then the last centroid.
+
+    Consecutive waypoints lie on the boundary of one convex cell (or at its centroid), so
+    the segments between them never leave the cells, that is the free space.
+    """
+    out = [tuple(graph.edges[a, b]['midpoint']) for a, b in zip(cells, cells[1:])]
+    if len(cells) > 1:
+        out.append(tuple(graph.nodes[cells[-1]]['centroid']))
+    return out
