@@ -290,13 +290,38 @@ def _measure_with_one_more(lo: np.ndarray, hi: np.ndarray, k: int, a: np.ndarray
     ind = (count == k - 1).astype(float)
     cum = np.concatenate([np.zeros((m, 1)), np.cumsum(seg * ind, axis=1)], axis=1)
 
+    # Rows are sorted within [-pi/2, pi/2]; shifted by 4 per row they are sorted as one
+    # array, so one searchsorted ranks every query in its own row.
+    inner = ends[:, 1:-1]
+    width = inner.shape[1]
+    shift = 4.0 * np.arange(m)
+    flat = (inner + shift[:, None]).ravel()
+
     def f(x: np.ndarray) -> np.ndarray:
-        j = np.sum(ends[None, :, 1:-1] <= x[..., None], axis=2)  # segment of x
-        rows = np.arange(m)[None, :]
+        rows = np.broadcast_to(np.arange(m)[None, :], x.shape)
+        j = np.searchsorted(flat, x + shift[None, :], side='right') - rows * width
         return cum[rows, j] + (x - ends[rows, j]) * ind[rows, j]
     a = np.clip(a, -HALF_PI, HALF_PI)
     b = np.clip(b, -HALF_PI, HALF_PI)
     return base[None, :] + np.where(b > a, f(b) - f(a), 0.0)
+
+
+def gains_from_intervals(rule: PerimeterRule, lo: np.ndarray, hi: np.ndarray, k: int,
+                         index: int, cand_lo: np.ndarray, cand_hi: np.ndarray) -> np.ndarray:
+    """Return the coverage gains of moving sensor ``index`` to each candidate.
+
+    ``lo, hi`` (nodes, n) are the current sensors' intervals, ``cand_lo, cand_hi``
+    (nodes, candidates) the candidate positions' (with sensor ``index``'s radius), all from
+    :func:`heading_intervals` on ``rule``: callers that move several sensors over the same
+    candidates compute each set once.
+    """
+    n = lo.shape[1]
+    if n < k or not cand_lo.shape[1]:
+        return np.zeros(cand_lo.shape[1])
+    now = float(rule.weights @ covered_measure(lo, hi, k) / np.pi)
+    others = [i for i in range(n) if i != index]
+    measure = _measure_with_one_more(lo[:, others], hi[:, others], k, cand_lo.T, cand_hi.T)
+    return measure @ rule.weights / np.pi - now
 
 
 def coverage_gains(boundary: np.ndarray, centres: np.ndarray, radii: np.ndarray, k: int,
@@ -313,8 +338,5 @@ def coverage_gains(boundary: np.ndarray, centres: np.ndarray, radii: np.ndarray,
         return np.zeros(len(cand))
     rule = perimeter_rule(boundary, panels_per_metre)
     lo, hi = heading_intervals(boundary, rule, centres, radii)
-    now = float(rule.weights @ covered_measure(lo, hi, k) / np.pi)
-    others = [i for i in range(len(centres)) if i != index]
     c_lo, c_hi = heading_intervals(boundary, rule, cand, np.full(len(cand), radii[index]))
-    measure = _measure_with_one_more(lo[:, others], hi[:, others], k, c_lo.T, c_hi.T)
-    return measure @ rule.weights / np.pi - now
+    return gains_from_intervals(rule, lo, hi, k, index, c_lo, c_hi)

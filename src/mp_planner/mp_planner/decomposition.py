@@ -199,7 +199,7 @@ def decompose(free: BaseGeometry, regions: Sequence[BaseGeometry] = ()) -> Decom
     active: list[int] = []
     # Bottom edge -> (top edge, x_left, vertical sides shared with cells closed before).
     open_cells: dict[int, tuple[int, float, list]] = {}
-    cells: list[Cell] = []
+    rings: list[list[tuple[float, float]]] = []
     bounds: list[tuple[int, int, float, float]] = []  # (bottom, top, x_left, x_right)
     graph = nx.Graph()
 
@@ -230,7 +230,7 @@ def decompose(free: BaseGeometry, regions: Sequence[BaseGeometry] = ()) -> Decom
             b = active[k]
             if b in open_cells:
                 t, x_left, sides = open_cells.pop(b)
-                cid = _emit(cells, bounds, edges, faces, b, t, x_left, x, graph)
+                cid = _emit(rings, bounds, edges, b, t, x_left, x)
                 if cid is not None:
                     closed.append((edges.y_at(b, x), edges.y_at(t, x), cid))
                     for other, p, q in sides:
@@ -259,6 +259,17 @@ def decompose(free: BaseGeometry, regions: Sequence[BaseGeometry] = ()) -> Decom
             sides = [(cid, (x, max(y0, c0)), (x, min(y1, c1))) for c0, c1, cid in closed
                      if min(y1, c1) - max(y0, c0) > eps]
             open_cells[b] = (t, x, sides)
+    # Shapely objects in bulk: one call for all cells, not one per cell.
+    sizes = [len(r) for r in rings]
+    polys = shapely.polygons(shapely.linearrings(
+        np.array([p for r in rings for p in r]).reshape(-1, 2),
+        indices=np.repeat(np.arange(len(rings)), sizes))) if rings else []
+    cents = shapely.get_coordinates(shapely.centroid(polys)) if rings else []
+    cells = []
+    for cid, ((b, _, _, _), poly, c) in enumerate(zip(bounds, polys, cents)):
+        label = faces[edges.above[b]][1]
+        cells.append(Cell(cid, label, poly, (float(c[0]), float(c[1]))))
+        graph.add_node(cid, centroid=(float(c[0]), float(c[1])), label=label)
     _link_across_edges(graph, bounds, edges, eps)
     region = shapely.union_all([f for f, _ in faces]) if faces else free
     return Decomposition(cells, graph, region)
@@ -280,24 +291,18 @@ def _find(active: list[int], edges: _Edges, e: int, x: float, eps: float) -> int
     raise RuntimeError(f'sweep lost edge {e}')  # would be a bug in the arrangement
 
 
-def _emit(cells, bounds, edges, faces, b, t, x_left, x_right, graph) -> Optional[int]:
+def _emit(rings, bounds, edges, b, t, x_left, x_right) -> Optional[int]:
+    """Record the trapezoid between edges b and t over [x_left, x_right]; return its index."""
     if x_right <= x_left:
         return None
-    pts = [(x_left, edges.y_at(b, x_left)), (x_right, edges.y_at(b, x_right)),
-           (x_right, edges.y_at(t, x_right)), (x_left, edges.y_at(t, x_left))]
-    ring = [p for i, p in enumerate(pts) if p != pts[i - 1]]
-    if len(ring) < 3:
+    yb0, yb1 = edges.y_at(b, x_left), edges.y_at(b, x_right)
+    yt0, yt1 = edges.y_at(t, x_left), edges.y_at(t, x_right)
+    if yt0 - yb0 + yt1 - yb1 <= 0.0:
         return None  # a sliver between edges that meet at both ends: no area
-    poly = Polygon(ring)
-    if poly.area <= 0.0:
-        return None
-    cid = len(cells)
-    c = poly.centroid
-    label = faces[edges.above[b]][1]
-    cells.append(Cell(cid, label, poly, (c.x, c.y)))
+    pts = [(x_left, yb0), (x_right, yb1), (x_right, yt1), (x_left, yt0)]
+    rings.append([p for i, p in enumerate(pts) if p != pts[i - 1]])
     bounds.append((b, t, x_left, x_right))
-    graph.add_node(cid, centroid=(c.x, c.y), label=label)
-    return cid
+    return len(rings) - 1
 
 
 def _link_across_edges(graph: nx.Graph, bounds: list, edges: _Edges, eps: float) -> None:

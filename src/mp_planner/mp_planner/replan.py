@@ -1,0 +1,82 @@
+"""One replan of the detection mode: every pursuer's maximum-reward channel.
+
+C-targets depend on each sensor's radius, so the cells are decomposed once per distinct
+radius and shared by the pursuers that have it; coverage gains are computed per pursuer for
+all cell centroids of its decomposition in one batched call.
+"""
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from shapely.geometry.base import BaseGeometry
+
+from mp_planner.channel import best_channel, Channel, channel_waypoints, Weights
+from mp_planner.coverage import gains_from_intervals, heading_intervals, perimeter_rule
+from mp_planner.cspace import c_target, hypothesis_region
+from mp_planner.decomposition import decompose, Decomposition
+
+
+@dataclass(frozen=True)
+class TrackHypothesis:
+    """A partially observed track: the rest of its line inside S, and its half-width."""
+
+    track_id: int
+    points: tuple[tuple[float, float], ...]
+    half_width: float
+
+
+@dataclass(frozen=True)
+class PursuerState:
+    """Where a pursuer in detection mode is, and its sensor's radius."""
+
+    x: float
+    y: float
+    sensor_radius: float
+
+
+@dataclass(frozen=True)
+class DetectionPlan:
+    """A pursuer's channel and the waypoints that follow it."""
+
+    pursuer: int
+    channel: Channel
+    waypoints: tuple[tuple[float, float], ...]
+    decomposition: Decomposition
+
+
+def plan_detection(boundary: np.ndarray, free: BaseGeometry,
+                   pursuers: Sequence[PursuerState], tracks: Sequence[TrackHypothesis],
+                   k: int, weights: Weights, movable: Sequence[int] | None = None,
+                   panels_per_metre: float = 1.0) -> list[DetectionPlan]:
+    """Return the channel of each movable pursuer (all by default), others held in place.
+
+    Gains are P_S^k with the pursuer's sensor at a cell's centroid and the other sensors
+    where they are, minus P_S^k now.
+    """
+    movable = range(len(pursuers)) if movable is None else movable
+    centres = np.array([(p.x, p.y) for p in pursuers], dtype=float).reshape(-1, 2)
+    radii = np.array([p.sensor_radius for p in pursuers], dtype=float)
+    rule = perimeter_rule(boundary, panels_per_metre)
+    lo, hi = heading_intervals(boundary, rule, centres, radii)
+    per_radius: dict[float, tuple] = {}
+    plans = []
+    for i in movable:
+        r = float(radii[i])
+        if r not in per_radius:
+            regions = [c_target(hypothesis_region(t.points, t.half_width), r) for t in tracks]
+            d = decompose(free, regions)
+            cents = np.array([c.centroid for c in d.cells]).reshape(-1, 2)
+            per_radius[r] = (d, heading_intervals(boundary, rule, cents,
+                                                  np.full(len(cents), r)))
+        d, (c_lo, c_hi) = per_radius[r]
+        start = d.locate(centres[i, 0], centres[i, 1], tolerance=0.5)
+        if start is None:
+            continue  # not in the free space (in collision): nothing to plan from
+        gains = gains_from_intervals(rule, lo, hi, k, i, c_lo, c_hi)
+        gain = {c.index: float(g) for c, g in zip(d.cells, gains)}
+        observe = {c.index: frozenset(tracks[j].track_id for j in c.label) for c in d.cells}
+        channel = best_channel(d.graph, start, tuple(centres[i]), gain, observe, weights)
+        plans.append(DetectionPlan(i, channel, tuple(channel_waypoints(d.graph, channel.cells)),
+                                   d))
+    return plans
