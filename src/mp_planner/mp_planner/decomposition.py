@@ -322,9 +322,12 @@ def _link_across_edges(graph: nx.Graph, bounds: list, edges: _Edges, eps: float)
         while i < len(ups) and j < len(downs):
             x0 = max(ups[i][0], downs[j][0])
             x1 = min(ups[i][1], downs[j][1])
-            if x1 - x0 > eps:
-                _add_link(graph, ups[i][2], downs[j][2], (x0, edges.y_at(e, x0)),
-                          (x1, edges.y_at(e, x1)))
+            # Compare the piece's length, not its x extent: a steep edge shares much
+            # boundary over a tiny x range.
+            if x1 > x0:
+                p, q = (x0, edges.y_at(e, x0)), (x1, edges.y_at(e, x1))
+                if np.hypot(q[0] - p[0], q[1] - p[1]) > eps:
+                    _add_link(graph, ups[i][2], downs[j][2], p, q)
             if ups[i][1] < downs[j][1]:
                 i += 1
             else:
