@@ -2,15 +2,20 @@
 
 import math
 
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings, strategies as st
 import networkx as nx
 import numpy as np
 import pytest
 from shapely.geometry import LineString, Point
 
 from mp_msgs_py.scenario import load_scenario
-from mp_planner.channel import best_channel, channel_reward, channel_waypoints, Weights
+from mp_planner.channel import (
+    best_channel,
+    channel_reward,
+    channel_waypoints,
+    smooth_waypoints,
+    Weights,
+)
 from mp_planner.cspace import c_target, free_space, hypothesis_region
 from mp_planner.decomposition import decompose
 
@@ -111,3 +116,25 @@ def test_channel_prefers_observation_when_worth_it():
     assert abs(end[1] - 8.0) <= 1.0 + 1e-9  # it ends where the sensor sees the track
     assert far.cells == (start,) and far.reward == 0.0  # 1 observation < 5 m of travel
     assert math.isclose(near.reward, 10.0 - near.length)
+
+
+def test_smoothed_waypoints_stay_free_and_are_not_longer():
+    sc = load_scenario('paper')
+    free = free_space(sc.boundary, sc.obstacles, sc.pursuers[0].platform_radius)
+    d = decompose(free)
+    rng = np.random.default_rng(8)
+    for _ in range(30):
+        a, b = (int(v) for v in rng.choice(len(d.cells), 2, replace=False))
+        cells = nx.shortest_path(d.graph, a, b)
+        start = d.cells[a].polygon.representative_point().coords[0]
+        raw = channel_waypoints(d.graph, cells)
+        smooth = smooth_waypoints(d.free, start, raw)
+        assert (not raw and not smooth) or smooth[-1] == raw[-1]
+        pts = [start, *smooth]
+        for p, q in zip(pts, pts[1:]):
+            assert d.free.buffer(1e-9).covers(LineString([p, q]))
+
+        def length(ws, start=start):
+            path = [start, *ws]
+            return sum(math.dist(p, q) for p, q in zip(path, path[1:]))
+        assert length(smooth) <= length(raw) + 1e-9

@@ -2,13 +2,11 @@
 
 import math
 
-from hypothesis import given
-from hypothesis import strategies as st
+from hypothesis import given, strategies as st
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-from mp_msgs_py import conversions as cv
-from mp_msgs_py import names
+from mp_msgs_py import conversions as cv, names
 from mp_msgs_py.domain import Capture, Collision, Detection, TargetState, UnicycleState
 
 coord = st.floats(-1e4, 1e4, allow_nan=False)

@@ -2,8 +2,7 @@
 
 import math
 
-from hypothesis import given, HealthCheck, settings
-from hypothesis import strategies as st
+from hypothesis import given, HealthCheck, settings, strategies as st
 import networkx as nx
 import numpy as np
 import pytest

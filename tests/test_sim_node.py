@@ -11,8 +11,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
-from mp_msgs_py import conversions as cv
-from mp_msgs_py import names, qos
+from mp_msgs_py import conversions as cv, names, qos
 from mp_msgs_py.scenario import load_scenario
 from mp_sim.evaders import scenario_evaders
 from mp_sim.sim_node import SimNode

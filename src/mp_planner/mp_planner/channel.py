@@ -23,6 +23,9 @@ import math
 from typing import Mapping, Sequence
 
 import networkx as nx
+from shapely.geometry import LineString
+from shapely.geometry.base import BaseGeometry
+from shapely.prepared import prep
 
 MAX_CREDITED_TRACKS = 8
 """Tracks beyond this many are not credited (the product graph has 2^m layers)."""
@@ -85,8 +88,16 @@ def best_channel(graph: nx.Graph, start: int, start_xy: Sequence[float],
     w1, w2, w3 = weights.w1, weights.w2, weights.w3
     g = {c: (0.0 if c == start else gain[c]) for c in component}
 
+    adj = graph.adj
+    from_start = {n: _distance(xy_start, xy[n]) for n in adj[start]}
+
     def arc(a: int, b: int) -> float:
-        return _distance(xy_start if a == start else xy[a], xy[b])
+        if a == start:
+            return from_start[b]
+        if b == start:
+            return from_start[a]
+        data = adj[a][b]
+        return data['distance'] if 'distance' in data else _distance(xy[a], xy[b])
 
     def terminal(c: int, m: int) -> float:
         return w1 * bin(m).count('1') + w2 * g[c]
@@ -155,4 +166,26 @@ def channel_waypoints(graph: nx.Graph, cells: Sequence[int]) -> list[tuple[float
     out = [tuple(graph.edges[a, b]['midpoint']) for a, b in zip(cells, cells[1:])]
     if len(cells) > 1:
         out.append(tuple(graph.nodes[cells[-1]]['centroid']))
+    return out
+
+
+def smooth_waypoints(free: BaseGeometry, start_xy: Sequence[float],
+                     waypoints: Sequence[Sequence[float]]) -> list[tuple[float, float]]:
+    """Return the waypoints with every corner cut that stays inside ``free``.
+
+    Greedy line of sight: from each point, jump to the farthest later waypoint whose segment
+    lies in the free space. Midpoints of tall trapezoids' sides make long zig-zags; this
+    keeps the same channel (and its last point) and is collision-free by construction.
+    """
+    pts = [tuple(start_xy), *[tuple(p) for p in waypoints]]
+    if len(pts) <= 2:
+        return [tuple(p) for p in waypoints]
+    region = prep(free)
+    out, i = [], 0
+    while i < len(pts) - 1:
+        j = len(pts) - 1
+        while j > i + 1 and not region.covers(LineString([pts[i], pts[j]])):
+            j -= 1
+        out.append(pts[j])
+        i = j
     return out

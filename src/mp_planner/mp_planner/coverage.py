@@ -200,6 +200,8 @@ def track_coverage(boundary: np.ndarray, centres: np.ndarray, radii: np.ndarray,
     if tol is None:
         return value
     breaks = _crossings(boundary, centres, radii)
+    # With breakpoints the rule converges fast: start coarse and let the doubling decide.
+    panels_per_metre = min(panels_per_metre, 0.5)
     value = _coverage(boundary, centres, radii, k, panels_per_metre, breaks)
     for _ in range(12):
         panels_per_metre *= 2.0

@@ -11,6 +11,8 @@ it: the empty label is a void cell, ``{j}`` an observation cell of track j.
 The connectivity graph joins two cells when they share a boundary piece of positive length:
 a vertical side (cells closed and opened at the same sweep position) or an edge of the
 arrangement with cells on both sides (the boundary of a C-target inside the free space).
+Links carry the shared ``segment``, its ``length`` and ``midpoint``, and the ``distance``
+between the two centroids.
 """
 
 from dataclasses import dataclass, field
@@ -271,6 +273,9 @@ def decompose(free: BaseGeometry, regions: Sequence[BaseGeometry] = ()) -> Decom
         cells.append(Cell(cid, label, poly, (float(c[0]), float(c[1]))))
         graph.add_node(cid, centroid=(float(c[0]), float(c[1])), label=label)
     _link_across_edges(graph, bounds, edges, eps)
+    for a, b, data in graph.edges(data=True):  # the rewards' d(l, r), computed once
+        (xa, ya), (xb, yb) = cells[a].centroid, cells[b].centroid
+        data['distance'] = float(np.hypot(xb - xa, yb - ya))
     region = shapely.union_all([f for f, _ in faces]) if faces else free
     return Decomposition(cells, graph, region)
 

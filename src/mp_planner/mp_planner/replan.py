@@ -11,7 +11,7 @@ from typing import Sequence
 import numpy as np
 from shapely.geometry.base import BaseGeometry
 
-from mp_planner.channel import best_channel, Channel, channel_waypoints, Weights
+from mp_planner.channel import best_channel, Channel, channel_waypoints, smooth_waypoints, Weights
 from mp_planner.coverage import gains_from_intervals, heading_intervals, perimeter_rule
 from mp_planner.cspace import c_target, hypothesis_region
 from mp_planner.decomposition import decompose, Decomposition
@@ -37,7 +37,7 @@ class PursuerState:
 
 @dataclass(frozen=True)
 class DetectionPlan:
-    """A pursuer's channel and the waypoints that follow it."""
+    """A pursuer's channel and the (smoothed, collision-free) waypoints that follow it."""
 
     pursuer: int
     channel: Channel
@@ -77,6 +77,7 @@ def plan_detection(boundary: np.ndarray, free: BaseGeometry,
         gain = {c.index: float(g) for c, g in zip(d.cells, gains)}
         observe = {c.index: frozenset(tracks[j].track_id for j in c.label) for c in d.cells}
         channel = best_channel(d.graph, start, tuple(centres[i]), gain, observe, weights)
-        plans.append(DetectionPlan(i, channel, tuple(channel_waypoints(d.graph, channel.cells)),
-                                   d))
+        waypoints = smooth_waypoints(d.free, centres[i], channel_waypoints(d.graph,
+                                                                           channel.cells))
+        plans.append(DetectionPlan(i, channel, tuple(waypoints), d))
     return plans

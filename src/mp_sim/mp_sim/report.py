@@ -5,15 +5,12 @@ import json
 from pathlib import Path
 
 import matplotlib
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Polygon as PolygonPatch
+import numpy as np
 
-matplotlib.use('Agg')
-from matplotlib.patches import Circle  # noqa: E402
-from matplotlib.patches import Polygon as PolygonPatch
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from mp_msgs_py.scenario import Scenario  # noqa: E402
-from mp_sim.run_data import attribute_detections, detection_events, load_run, RunData  # noqa
+from mp_msgs_py.scenario import Scenario
+from mp_sim.run_data import attribute_detections, detection_events, load_run, RunData
 
 
 @dataclass
@@ -79,11 +76,12 @@ def summary_text(s: dict) -> str:
 
 def draw_run(scenario: Scenario, run: RunData, path: Path) -> None:
     """Draw the run: workspace, obstacles, sensor discs, target tracks, pursuer paths."""
-    fig, ax = plt.subplots(figsize=(7, 7))
+    fig = Figure(figsize=(7, 7))
+    ax = fig.subplots()
     ax.add_patch(PolygonPatch(scenario.boundary, closed=True, fill=False, lw=2, color='k'))
     for obs in scenario.obstacles:
         ax.add_patch(PolygonPatch(obs, closed=True, color='0.3'))
-    colours = plt.cm.tab10(np.arange(len(scenario.pursuers)) % 10)
+    colours = matplotlib.colormaps['tab10'](np.arange(len(scenario.pursuers)) % 10)
     for i, spec in enumerate(scenario.pursuers):
         path_i = run.pursuers.get(i)
         c = colours[i]
@@ -118,7 +116,6 @@ def draw_run(scenario: Scenario, run: RunData, path: Path) -> None:
     ax.set_title(f'{scenario.name}: {run.end_time:.0f} s')
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def write_report(scenario: Scenario, bag: Path, output: Path) -> Report:

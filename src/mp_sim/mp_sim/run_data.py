@@ -9,8 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mp_msgs_py import conversions as cv
-from mp_msgs_py import names
+from mp_msgs_py import conversions as cv, names
 from mp_sim.bag import messages
 
 

@@ -27,8 +27,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from visualization_msgs.msg import MarkerArray
 
-from mp_msgs_py import conversions as cv
-from mp_msgs_py import names, qos
+from mp_msgs_py import conversions as cv, names, qos
 from mp_msgs_py.markers import robots_markers, world_markers
 from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario, ScenarioError
 from mp_sim.world import StepEvents, World
