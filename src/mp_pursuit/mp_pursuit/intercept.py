@@ -1,0 +1,197 @@
+"""Minimal-time interception of a target on a straight line by a unicycle (eq. 20, notes 6).
+
+The pursuer turns on its minimum-radius circle (centre c, radius r = v_max / w_max) until it
+faces the interception point delta, then drives straight: ``L(delta) = r psi + sqrt(|c -
+delta|^2 - r^2)``, left or right circle, the better of the two. The target is at
+``delta(t) = tau_0 + t v_tau``; the pursuer can be there by time t iff ``L(delta(t)) <=
+v_max t`` (arriving early it can slow down), so the capture time is the first t with
+``g(t) = L(delta(t)) / v_max - t <= 0``.
+
+A point inside one turning circle (L infinite on that side) is reached with the other turn:
+the two circles only touch at the pursuer. The gradient of L with respect to delta is a unit
+vector (``(L_s e + r e_perp) / d``, ``e`` the unit vector from c to delta), so ``g' = grad L .
+v_tau / v_max - 1 < 0`` for a target slower than the pursuer: each turn's g decreases
+strictly except where its psi wraps from 2 pi to 0 (delta crossing the line straight
+ahead). There the other turn's psi wraps the opposite way at the same length, so the better
+of the two is continuous, with jumps only where delta enters a turning circle, which lies
+within 2 r of the pursuer. The solver scans that minimum (densely while the target is within
+2 r) for the first bracket [a, b] with g(a) > 0 >= g(b), and refines each turn feasible at b
+by Newton steps that fall back to bisection when they leave the bracket, to ``tol`` seconds.
+"""
+
+from dataclasses import dataclass
+from enum import Enum
+import math
+from typing import Optional
+
+import numpy as np
+
+TWO_PI = 2.0 * math.pi
+
+
+class Status(Enum):
+    """How an interception problem ended."""
+
+    OK = 'ok'
+    ALREADY_THERE = 'already_there'
+    LEAVES_FIRST = 'leaves_first'  # no interception before the target leaves S
+    TOO_FAST = 'too_fast'  # the target is not slower than the pursuer: no guarantee
+
+
+@dataclass(frozen=True)
+class Interception:
+    """The solution: time, point, turn direction (+1 left, -1 right) and turn angle."""
+
+    status: Status
+    time: float = math.inf
+    x: float = math.nan
+    y: float = math.nan
+    turn: int = 0
+    psi: float = math.nan
+    length: float = math.inf
+
+
+def turn_centre(x: float, y: float, theta: float, r: float, turn: int) -> tuple[float, float]:
+    """Return the centre of the turning circle on side ``turn`` (+1 left, -1 right)."""
+    return x - turn * r * math.sin(theta), y + turn * r * math.cos(theta)
+
+
+def path_length(x: float, y: float, theta: float, r: float, turn: int, px: np.ndarray,
+                py: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(L, psi)`` of the turn-then-straight path to points (px, py) (inf inside).
+
+    Vectorised over the points.
+    """
+    cx, cy = turn_centre(x, y, theta, r, turn)
+    dx, dy = np.asarray(px) - cx, np.asarray(py) - cy
+    d = np.hypot(dx, dy)
+    straight = np.sqrt(np.maximum(d * d - r * r, 0.0))
+    beta = np.arctan2(dy, dx)
+    start = theta - turn * 0.5 * math.pi  # angle of the pursuer seen from c
+    with np.errstate(invalid='ignore', divide='ignore'):
+        touch = beta - turn * np.arccos(np.clip(r / d, -1.0, 1.0))
+    psi = np.mod(turn * (touch - start), TWO_PI)
+    # Straight ahead is psi = 0, not a full circle: rounding must not pick the long way.
+    psi = np.where(psi > TWO_PI - 1e-9, 0.0, psi)
+    length = np.where(d >= r, r * psi + straight, np.inf)
+    return length, np.where(d >= r, psi, np.nan)
+
+
+def _gradient(x, y, theta, r, turn, px, py) -> tuple[float, float]:
+    cx, cy = turn_centre(x, y, theta, r, turn)
+    dx, dy = px - cx, py - cy
+    d = math.hypot(dx, dy)
+    s = math.sqrt(max(d * d - r * r, 0.0))
+    ex, ey = dx / d, dy / d
+    return (s * ex - turn * r * ey) / d, (s * ey + turn * r * ex) / d
+
+
+def _first_root(x, y, theta, r, v, tx, ty, tvx, tvy, horizon, tol, scan_step):
+    """Return ``(t, turn)``: the first t with min over both turns of g(t) <= 0."""
+    def g(t, turn):
+        length, _ = path_length(x, y, theta, r, turn, tx + tvx * t, ty + tvy * t)
+        return length / v - t
+
+    # Scan the better of the two turns: where one turn's psi wraps (delta crossing the line
+    # straight ahead) the other's wraps the opposite way at the same length, so the minimum
+    # is continuous there and decreases between the rare jumps (delta entering a circle).
+    times = np.append(np.arange(0.0, horizon, scan_step), horizon)
+    # The circles lie within 2r of the pursuer, so the jumps (and short feasible windows, as
+    # when the target runs over the pursuer) happen while the target is that close: sample
+    # that stretch densely.
+    speed = math.hypot(tvx, tvy)
+    if speed > 0.0:
+        t_close = max(0.0, ((x - tx) * tvx + (y - ty) * tvy) / speed ** 2)
+        miss = math.hypot(tx + tvx * t_close - x, ty + tvy * t_close - y)
+        if miss < 2.0 * r:
+            half = math.sqrt(4.0 * r * r - miss * miss) / speed
+            lo, hi = max(0.0, t_close - half), min(horizon, t_close + half)
+            if hi > lo:
+                fine = np.arange(lo, hi, r / (200.0 * speed))
+                times = np.union1d(times, fine)
+        # Where the target crosses the line straight ahead, L is just the distance along it:
+        # a window that can be as short as the target likes, so sample its exact instant.
+        hx, hy = math.cos(theta), math.sin(theta)
+        rate = hx * tvy - hy * tvx
+        if abs(rate) > 1e-15:
+            t_cross = -(hx * (ty - y) - hy * (tx - x)) / rate
+            if 0.0 < t_cross <= horizon:
+                times = np.union1d(times, [t_cross, min(horizon, t_cross + 1e-9)])
+    left, right = g(times, 1), g(times, -1)
+    hits = np.flatnonzero(np.minimum(left, right) <= 0.0)
+    if not len(hits):
+        return math.inf, 0
+    i = int(hits[0])
+    if i == 0:
+        return 0.0, 1 if left[0] <= right[0] else -1
+    a, b = float(times[i - 1]), float(times[i])
+    roots = [(_refine(lambda t, s=turn: float(g(t, s)), x, y, theta, r, v, turn, tx, ty, tvx,
+                      tvy, a, b, tol), turn)
+             for turn, values in ((1, left), (-1, right)) if values[i] <= 0.0]
+    return min(roots)
+
+
+def _refine(g, x, y, theta, r, v, turn, tx, ty, tvx, tvy, a, b, tol) -> float:
+    """Return the root of g in [a, b] (g(a) > 0 >= g(b)): Newton, bisection as safeguard."""
+    ga, gb = g(a), g(b)
+    t = b - (b - a) * (0.0 - gb) / (ga - gb) if ga != gb else 0.5 * (a + b)
+    for _ in range(100):
+        gt = g(t)
+        if gt > 0.0:
+            a = t
+        else:
+            b = t
+        if b - a < tol:
+            break
+        gx, gy = _gradient(x, y, theta, r, turn, tx + tvx * t, ty + tvy * t)
+        slope = (gx * tvx + gy * tvy) / v - 1.0
+        step = t - gt / slope if slope < 0.0 else math.nan
+        t = step if a < step < b else 0.5 * (a + b)
+    return b
+
+
+def solve(x: float, y: float, theta: float, v_max: float, w_max: float, tx: float,
+          ty: float, tvx: float, tvy: float, horizon: float, capture_radius: float = 0.0,
+          tol: float = 1e-9) -> Interception:
+    """Return the minimal-time interception of target (tx, ty) + t (tvx, tvy), t <= horizon.
+
+    ``horizon`` is when the target leaves S (or any limit); ``capture_radius`` counts a
+    target already that close as reached at t = 0.
+    """
+    if math.hypot(tx - x, ty - y) <= capture_radius:
+        return Interception(Status.ALREADY_THERE, 0.0, tx, ty, 0, 0.0, 0.0)
+    r = v_max / w_max
+    speed = math.hypot(tvx, tvy)
+    # The scan step: the time the target needs to move a tenth of the turn radius.
+    scan = max(1e-3, min(0.1 * r / max(speed, 1e-9), 0.5, horizon / 4.0))
+    best_t, best_turn = _first_root(x, y, theta, r, v_max, tx, ty, tvx, tvy, horizon, tol,
+                                    scan)
+    if math.isinf(best_t):
+        return Interception(Status.TOO_FAST if speed >= v_max else Status.LEAVES_FIRST)
+    px, py = tx + tvx * best_t, ty + tvy * best_t
+    length, psi = path_length(x, y, theta, r, best_turn, px, py)
+    return Interception(Status.OK, best_t, px, py, best_turn, float(psi), float(length))
+
+
+def path_points(x: float, y: float, theta: float, v_max: float, w_max: float,
+                sol: Interception, spacing: float = 0.05) -> list[tuple[float, float]]:
+    """Return the interception path (arc, then segment) as points ``spacing`` apart."""
+    if sol.status is not Status.OK:
+        return [(x, y)]
+    r = v_max / w_max
+    cx, cy = turn_centre(x, y, theta, r, sol.turn)
+    start = theta - sol.turn * 0.5 * math.pi
+    n_arc = max(1, int(math.ceil(r * sol.psi / spacing)))
+    pts = [(cx + r * math.cos(start + sol.turn * sol.psi * i / n_arc),
+            cy + r * math.sin(start + sol.turn * sol.psi * i / n_arc)) for i in range(n_arc + 1)]
+    ex, ey = pts[-1]
+    seg = math.hypot(sol.x - ex, sol.y - ey)
+    n_seg = max(1, int(math.ceil(seg / spacing)))
+    pts += [(ex + (sol.x - ex) * i / n_seg, ey + (sol.y - ey) * i / n_seg)
+            for i in range(1, n_seg + 1)]
+    return pts
+
+
+def optional_time(sol: Interception) -> Optional[float]:
+    """Return the interception time, or None when there is none."""
+    return sol.time if sol.status in (Status.OK, Status.ALREADY_THERE) else None
