@@ -132,3 +132,25 @@ def test_topic_names_are_relative_except_clock():
                   names.TARGET_EXITS, names.WORLD_MARKERS, names.SIM_MARKERS):
         assert not topic.startswith('/')
     assert names.CLOCK == '/clock'
+
+
+@given(st.integers(0, 10**6), stamp, coord, coord, positive, angle,
+       st.tuples(positive, st.floats(-0.9, 0.9), positive),
+       st.tuples(positive, st.floats(-0.9, 0.9), positive))
+def test_track_round_trip(tid, t, x, y, speed, heading, pc, vc):
+    from mp_msgs_py.domain import TrackEstimate
+
+    def cov(a, rho, b):
+        xy = rho * math.sqrt(a * b)
+        return (a, xy, xy, b)
+    track = TrackEstimate(tid, t, x, y, speed * math.cos(heading), speed * math.sin(heading),
+                          cov(*pc), cov(*vc))
+    msg = wire(cv.track_to_msg(track))
+    assert msg.child_frame_id == f'track_{tid}'
+    back = cv.track_from_msg(msg)
+    assert (back.track_id, back.x, back.y, back.position_cov) == (
+        tid, x, y, track.position_cov)
+    assert (back.vx, back.vy) == pytest.approx((track.vx, track.vy), abs=1e-9 * speed)
+    scale = max(track.velocity_cov)
+    assert back.velocity_cov == pytest.approx(track.velocity_cov, abs=1e-9 * scale)
+    assert track.at(t + 2.0) == pytest.approx((x + 2 * track.vx, y + 2 * track.vy))

@@ -10,7 +10,8 @@ from scipy import stats
 from shapely.geometry import LineString, Point, Polygon
 
 from mp_msgs_py.scenario import load_scenario, RandomTargets, ScriptedTarget, Sensing
-from mp_sim.evaders import draw_entries, Evader, exit_time, perimeter_point, scenario_evaders
+from mp_msgs_py.workspace import exit_time
+from mp_sim.evaders import draw_entries, Evader, perimeter_point, scenario_evaders
 from mp_sim.kinematics import integrate_unicycle, saturate, wrap_angle
 from mp_sim.sensing import CLUTTER, sense
 from mp_sim.world import World

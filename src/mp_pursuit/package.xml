@@ -11,7 +11,10 @@
   <exec_depend>mp_msgs_py</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>mp_planner</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-shapely</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

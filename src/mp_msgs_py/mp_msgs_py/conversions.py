@@ -13,6 +13,9 @@ The layouts are chosen so that a stock ``ros2 topic echo`` shows what each field
 - :class:`Capture` <-> nav_msgs/Odometry of the captured target, on the capturer's topic;
 - :class:`Collision` <-> geometry_msgs/PointStamped on the pursuer's topic (``frame_id`` is the
   map; what was hit is logged);
+- :class:`TrackEstimate` <-> nav_msgs/Odometry with ``child_frame_id = track_<id>``: position
+  and heading as the pose, speed as ``twist.linear.x`` (body frame), the position covariance in
+  the pose's and the velocity covariance, rotated into the body frame, in the twist's;
 - waypoints <-> nav_msgs/Path.
 """
 
@@ -31,7 +34,14 @@ from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock
 
 from mp_msgs_py import names
-from mp_msgs_py.domain import Capture, Collision, Detection, TargetState, UnicycleState
+from mp_msgs_py.domain import (
+    Capture,
+    Collision,
+    Detection,
+    TargetState,
+    TrackEstimate,
+    UnicycleState,
+)
 
 UNKNOWN_VARIANCE = 1.0e6
 """Variance (m^2 or rad^2) written for components a message cannot know (REP 145 style)."""
@@ -206,3 +216,44 @@ def path_from_msg(msg: Path) -> tuple[float, list[tuple[float, float]]]:
     """Return ``(stamp, waypoints)`` of a Path."""
     return time_from_msg(msg.header.stamp), [
         (p.pose.position.x, p.pose.position.y) for p in msg.poses]
+
+
+def _rotate_cov(cov: tuple, angle: float) -> tuple[float, float, float]:
+    """Return (xx, xy, yy) of a 2x2 covariance rotated by ``angle`` (R C R^T)."""
+    c, s = math.cos(angle), math.sin(angle)
+    xx, xy, _, yy = cov
+    rxx = c * c * xx - 2 * c * s * xy + s * s * yy
+    rxy = c * s * (xx - yy) + (c * c - s * s) * xy
+    ryy = s * s * xx + 2 * c * s * xy + c * c * yy
+    return rxx, rxy, ryy
+
+
+def track_to_msg(track: TrackEstimate) -> Odometry:
+    """Return a track estimate as Odometry (see the module doc)."""
+    msg = Odometry()
+    msg.header.stamp = time_to_msg(track.stamp)
+    msg.header.frame_id = names.MAP_FRAME
+    msg.child_frame_id = names.track_frame(track.track_id)
+    heading = math.atan2(track.vy, track.vx)
+    msg.pose.pose.position.x = float(track.x)
+    msg.pose.pose.position.y = float(track.y)
+    msg.pose.pose.orientation = yaw_to_quaternion(heading)
+    xx, xy, _, yy = track.position_cov
+    msg.pose.covariance = _planar_covariance(xx, xy, yy, UNKNOWN_VARIANCE)
+    msg.twist.twist.linear.x = math.hypot(track.vx, track.vy)
+    bxx, bxy, byy = _rotate_cov(track.velocity_cov, -heading)
+    msg.twist.covariance = _planar_covariance(bxx, bxy, byy, UNKNOWN_VARIANCE)
+    return msg
+
+
+def track_from_msg(msg: Odometry) -> TrackEstimate:
+    """Return the track estimate in an Odometry written by :func:`track_to_msg`."""
+    heading = quaternion_to_yaw(msg.pose.pose.orientation)
+    speed = msg.twist.twist.linear.x
+    p, c, tc = msg.pose.pose.position, msg.pose.covariance, msg.twist.covariance
+    vxx, vxy, vyy = _rotate_cov((tc[0], tc[1], tc[6], tc[7]), heading)
+    return TrackEstimate(names.parse_indexed(msg.child_frame_id, names.TRACK_PREFIX),
+                         time_from_msg(msg.header.stamp), p.x, p.y,
+                         speed * math.cos(heading), speed * math.sin(heading),
+                         (float(c[0]), float(c[1]), float(c[6]), float(c[7])),
+                         (vxx, vxy, vxy, vyy))

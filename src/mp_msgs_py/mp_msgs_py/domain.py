@@ -75,3 +75,24 @@ class Collision:
     other: str
     x: float
     y: float
+
+
+@dataclass(frozen=True)
+class TrackEstimate:
+    """A track's straight-line estimate: position at ``stamp``, velocity, covariances.
+
+    ``position_cov`` and ``velocity_cov`` are 2x2 row-major in the map frame.
+    """
+
+    track_id: int
+    stamp: float
+    x: float
+    y: float
+    vx: float
+    vy: float
+    position_cov: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    velocity_cov: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+
+    def at(self, t: float) -> tuple[float, float]:
+        """Return the predicted position at time ``t``."""
+        return self.x + self.vx * (t - self.stamp), self.y + self.vy * (t - self.stamp)

@@ -15,9 +15,14 @@ DETECTIONS = 'detections'
 CAPTURES = 'captures'
 COLLISIONS = 'collisions'
 PLAN = 'plan'
+MODE = 'mode'
+TARGET = 'target'
+INTERCEPT_POINT = 'intercept_point'
 INTERCEPT_PATH = 'intercept_path'
 
 # System-wide.
+TRACKS_PARTIAL = 'tracks/partial'
+TRACKS_CONFIRMED = 'tracks/confirmed'
 GROUND_TRUTH_TARGETS = 'ground_truth/targets'
 TARGET_EXITS = 'ground_truth/exits'
 WORLD_MARKERS = 'markers/world'
@@ -27,6 +32,12 @@ LOCKSTEP_STATS = 'sim/lockstep'
 MAP_FRAME = 'map'
 PURSUER_PREFIX = 'pursuer_'
 TARGET_PREFIX = 'target_'
+TRACK_PREFIX = 'track_'
+
+MODES = ('detect', 'observe', 'pursue')
+"""A pursuer's modes, as published on its ``mode`` topic."""
+NO_TARGET = -1
+"""The ``target`` topic's value when a pursuer pursues nothing."""
 
 
 def pursuer_namespace(index: int) -> str:
@@ -51,6 +62,11 @@ def target_frame(target_id: int) -> str:
     return f'{TARGET_PREFIX}{target_id}'
 
 
+def track_frame(track_id: int) -> str:
+    """Return the frame id naming track ``track_id`` (``track_<id>``)."""
+    return f'{TRACK_PREFIX}{track_id}'
+
+
 def parse_indexed(name: str, prefix: str) -> int:
     """Return the index in ``<prefix><index>`` (also ``<prefix><index>/...``).
 
@@ -62,3 +78,13 @@ def parse_indexed(name: str, prefix: str) -> int:
     if not head.startswith(prefix) or not head[len(prefix):].isdigit():
         raise ValueError(f'{name!r} is not of the form {prefix}<index>')
     return int(head[len(prefix):])
+
+
+def system_topic(node_namespace: str, topic: str) -> str:
+    """Return a system-wide topic as seen from a node in a pursuer's namespace.
+
+    A pursuit node runs in ``<run>/pursuer_<i>``; system topics live in ``<run>``, so that
+    a whole run can still be pushed into a namespace.
+    """
+    parent = node_namespace.rstrip('/').rsplit('/', 1)[0]
+    return f'{parent}/{topic}'

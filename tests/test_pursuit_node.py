@@ -1,0 +1,110 @@
+"""The pursuit node, launch-free: captures in the simulator, and the watchdog."""
+
+import math
+import time
+
+from conftest import spin_until
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry, Path
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Int32
+import yaml
+
+from mp_msgs_py import conversions as cv, names, qos
+from mp_msgs_py.domain import TrackEstimate, UnicycleState
+from mp_msgs_py.scenario import scenario_path
+from mp_pursuit.pursuit_node import PursuitNode
+from mp_sim.sim_node import SimNode
+
+pytestmark = pytest.mark.ros
+
+
+def one_on_one(tmp_path, pursuer_pose, entry, heading, speed):
+    tree = yaml.safe_load(scenario_path('paper_open').read_text())
+    tree['pursuers'] = [dict(tree['pursuers'][0], pose=list(pursuer_pose))]
+    tree['targets']['scripted'] = [{'t_enter': 0.0, 'entry': list(entry), 'heading': heading,
+                                    'speed': speed}]
+    tree['coverage']['k'] = 1
+    tree['simulation']['duration'] = 60.0
+    path = tmp_path / 'one_on_one.yaml'
+    path.write_text(yaml.safe_dump(tree))
+    return str(path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('pose,entry,heading,speed', [
+    ((5.0, 5.0, 0.0), (0.0, 7.0), -0.2, 0.2),
+    ((2.0, 2.0, 3.0), (10.0, 3.0), 2.8, 0.25),
+    ((8.0, 8.0, -1.5), (4.0, 0.0), 1.4, 0.15),
+])
+def test_pursuit_captures_in_lockstep(ros_context, tmp_path, pose, entry, heading, speed):
+    sc = one_on_one(tmp_path, pose, entry, heading, speed)
+    sim = SimNode(context=ros_context, parameter_overrides=[
+        Parameter('scenario', value=sc), Parameter('real_time_factor', value=0.0),
+        Parameter('lockstep', value=True), Parameter('expected_controllers', value=1),
+        Parameter('marker_rate', value=0.0)])
+    pursuit = PursuitNode(context=ros_context, namespace='pursuer_0', parameter_overrides=[
+        Parameter('scenario', value=sc), Parameter('answer_odometry', value=True),
+        Parameter('use_sim_time', value=True)])
+    probe = Node('probe', context=ros_context)
+    target = probe.create_publisher(Int32, names.pursuer_topic(0, names.TARGET),
+                                    qos.LATCHED_STATE)
+    tracks = probe.create_publisher(Odometry, names.TRACKS_CONFIRMED, qos.SENSOR_STREAM)
+
+    def relay(msg):  # the ground truth stands in for the tracker here
+        t = cv.target_from_msg(msg)
+        tracks.publish(cv.track_to_msg(TrackEstimate(t.target_id, t.stamp, t.x, t.y, t.vx,
+                                                     t.vy)))
+    probe.create_subscription(Odometry, names.GROUND_TRUTH_TARGETS, relay, qos.SENSOR_STREAM)
+    captures = []
+    probe.create_subscription(Odometry, names.pursuer_topic(0, names.CAPTURES),
+                              lambda m: captures.append(cv.capture_from_msg(m, 0)), qos.EVENTS)
+    msg = Int32()
+    msg.data = 0
+    target.publish(msg)
+    ex = SingleThreadedExecutor(context=ros_context)
+    for n in (sim, pursuit, probe):
+        ex.add_node(n)
+    assert spin_until(ex, lambda: captures or sim.done, timeout=120.0)
+    assert captures, f'no capture by t = {sim.world.t:.1f} s'
+    assert captures[0].target_id == 0
+    assert not sim.world.exited
+    assert sim.lockstep_timeouts == 0
+    for n in (sim, pursuit, probe):
+        n.destroy_node()
+
+
+def test_watchdog_stops_the_robot_when_odometry_stops(ros_context):
+    pursuit = PursuitNode(context=ros_context, namespace='pursuer_0', parameter_overrides=[
+        Parameter('scenario', value='paper_open'), Parameter('odom_timeout', value=0.5)])
+    probe = Node('probe', context=ros_context)
+    odom = probe.create_publisher(Odometry, names.pursuer_topic(0, names.ODOM),
+                                  qos.SENSOR_STREAM)
+    plan = probe.create_publisher(Path,
+                                  names.pursuer_topic(0, names.PLAN), qos.LATCHED_STATE)
+    cmds = []
+    probe.create_subscription(Twist, names.pursuer_topic(0, names.CMD_VEL),
+                              lambda m: cmds.append((time.monotonic(), m.linear.x,
+                                                     m.angular.z)), qos.COMMAND)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(pursuit)
+    ex.add_node(probe)
+
+    def now():
+        return probe.get_clock().now().nanoseconds * 1e-9
+    plan.publish(cv.path_to_msg(now(), [(2.5, 4.0), (2.5, 6.0)]))
+    start = time.monotonic()
+    state = UnicycleState(2.5, 2.5, math.pi / 2)
+    while time.monotonic() - start < 1.5:
+        odom.publish(cv.odometry_from_state(state, now(), 'pursuer_0/base_link'))
+        ex.spin_once(timeout_sec=0.05)
+    assert cmds and cmds[-1][1] > 0.0, 'the pursuer did not follow its plan'
+    stopped_feeding = time.monotonic()
+    assert spin_until(ex, lambda: cmds[-1][0] > stopped_feeding and cmds[-1][1] == 0.0
+                      and cmds[-1][2] == 0.0, timeout=5.0)
+    assert cmds[-1][0] - stopped_feeding < 2.5
+    pursuit.destroy_node()
+    probe.destroy_node()
