@@ -23,6 +23,8 @@ setup(
     ),
     license='Apache-2.0',
     entry_points={
-        'console_scripts': [],
+        'console_scripts': [
+            'tracker = mp_tracker.tracker_node:main',
+        ],
     },
 )

@@ -27,6 +27,8 @@ GROUND_TRUTH_TARGETS = 'ground_truth/targets'
 TARGET_EXITS = 'ground_truth/exits'
 WORLD_MARKERS = 'markers/world'
 SIM_MARKERS = 'markers/sim'
+TRACK_MARKERS = 'markers/tracks'
+PLAN_MARKERS = 'markers/plans'
 LOCKSTEP_STATS = 'sim/lockstep'
 
 MAP_FRAME = 'map'
