@@ -154,3 +154,10 @@ def test_track_round_trip(tid, t, x, y, speed, heading, pc, vc):
     scale = max(track.velocity_cov)
     assert back.velocity_cov == pytest.approx(track.velocity_cov, abs=1e-9 * scale)
     assert track.at(t + 2.0) == pytest.approx((x + 2 * track.vx, y + 2 * track.vy))
+
+
+@given(st.dictionaries(st.integers(0, 10**6), st.integers(0, 100), max_size=20))
+def test_events_round_trip(events):
+    msg = wire(cv.events_to_msg(events))
+    assert cv.events_from_msg(msg) == events
+    assert msg.layout.dim[1].label == 'track_id,events'

@@ -184,3 +184,28 @@ def test_closed_loop_capture_at_the_predicted_time():
         assert capture <= predicted.time + one.capture_timeframe + one.step
         done += 1
     assert done >= 25
+
+
+def test_detour_routes_around_obstacles_and_stays_free():
+    import itertools
+
+    from shapely.geometry import LineString, Point
+
+    from mp_msgs_py.workspace import free_space
+    from mp_pursuit.detour import DetourPlanner
+    sc = load_scenario('paper')
+    free = free_space(sc.boundary, sc.obstacles, sc.pursuers[0].platform_radius)
+    planner = DetourPlanner(free)
+    rng = np.random.default_rng(4)
+    pts = [p for p in rng.uniform(0.3, 9.7, (40, 2)) if free.contains(Point(*p))]
+    for a, b in itertools.islice(itertools.combinations(pts, 2), 60):
+        route = planner.route(a, b)
+        assert route is not None and route[-1] == tuple(b)
+        path = [tuple(a), *route]
+        for p, q in zip(path, path[1:]):
+            assert free.buffer(1e-9).covers(LineString([p, q]))
+        # At least the straight distance, and straight when that segment is free.
+        length = sum(math.dist(p, q) for p, q in zip(path, path[1:]))
+        assert length >= math.dist(a, b) - 1e-9
+        if free.covers(LineString([a, b])):
+            assert route == [tuple(b)]

@@ -37,11 +37,12 @@ def mcap_counts(bag: Path) -> collections.Counter:
 
 @pytest.fixture(scope='module')
 def paper_run(tmp_path_factory):
-    """Run the default scenario once, as the README's main command does."""
+    """Run the default scenario once with the simulator alone (the robots stand still)."""
     from conftest import next_domain
     tmp = tmp_path_factory.mktemp('run')
     out = tmp / 'out'
-    proc = subprocess.run([str(BIN / 'marco_polo'), '--output', str(out), '--time-limit', '120'],
+    proc = subprocess.run([str(BIN / 'marco_polo'), '--output', str(out), '--sim-only',
+                           '--real-time-factor', '0', '--time-limit', '120'],
                           capture_output=True, text=True, timeout=180,
                           env=subprocess_env(next_domain(), tmp))
     return proc, out
@@ -100,17 +101,20 @@ def test_ctrl_c_leaves_a_complete_bag(tmp_path, ros_domain):
                              '--real-time-factor', '1'], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True,
                             env=subprocess_env(ros_domain, tmp_path))
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline and not (out / 'logs/sim.log').exists():
-        time.sleep(0.1)
-    time.sleep(3.0)
+    deadline = time.monotonic() + 60
+    log = out / 'logs/sim.log'
+    while time.monotonic() < deadline and not (log.exists() and 'entered S' in log.read_text()):
+        time.sleep(0.1)  # every node up and the sim stepping (target_0 enters at t = 2 s)
+    time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
     stdout, _ = proc.communicate(timeout=60)
     assert proc.returncode == 130, stdout
     topics, start, end = summarize(out / 'bag')
     counts = {t.topic: t.count for t in topics}
     assert counts['/clock'] > 10
-    assert end > 1.0
+    assert end > 2.0
+    for node in ('tracker', 'planner', 'pursuit_0'):
+        assert (out / 'logs' / f'{node}.log').exists()  # the whole system ran
     assert sum(mcap_counts(out / 'bag').values()) == sum(counts.values())
 
 

@@ -29,7 +29,7 @@ def test_shipped_scenarios_load(name):
     assert len(sc.pursuers) == 5
     assert [p.sensor_radius for p in sc.pursuers] == [1.5, 1.25, 1.0, 1.0, 1.0]
     assert all(p.platform_side == 0.25 for p in sc.pursuers)
-    assert (sc.w1, sc.w2, sc.w3, sc.k_coverage) == (1.0, 1.0, 1.0, 2)
+    assert (sc.w1, sc.w2, sc.w3, sc.k_coverage) == (5.0, 1.0, 1.0, 2)
     assert len(sc.targets.scripted) == 2
     assert sc.targets.v_max < min(p.v_max for p in sc.pursuers)
     assert name in shipped_scenarios()
@@ -68,9 +68,9 @@ MISTAKES = [
     (('workspace', 'boundary'), [[0, 0], [10, 10], [10, 0], [0, 10]],
      'workspace.boundary', 'not a simple polygon'),
     (('workspace', 'boundary'), [[0, 0], [10, 0]], 'workspace.boundary', 'at least 3 points'),
-    (('pursuers', 0, 'pose'), [4.5, 1.5, 0.0], 'pursuers[0].pose',
+    (('pursuers', 2, 'pose'), [4.5, 1.5, 0.0], 'pursuers[2].pose',
      'collision with workspace.obstacles[0]'),
-    (('pursuers', 1, 'pose'), [2.6, 2.5, 0.0], 'pursuers[1].pose',
+    (('pursuers', 1, 'pose'), [8.7, 1.6, 0.0], 'pursuers[1].pose',
      'collision with pursuers[0]'),
     (('pursuers', 2, 'pose'), [0.1, 5.0, 0.0], 'pursuers[2].pose', 'not inside the workspace'),
     (('pursuers', 2, 'pose'), [1.0, 2.0], 'pursuers[2].pose', '[x, y, theta]'),
@@ -87,7 +87,7 @@ MISTAKES = [
     (('targets', 'v_min'), 0.0, 'targets.v_min', 'must be in'),
     (('targets', 'scripted', 0, 'entry'), [3.0, 3.0], 'targets.scripted[0].entry',
      'not on the workspace boundary'),
-    (('targets', 'scripted', 0, 'heading'), math.pi, 'targets.scripted[0].heading',
+    (('targets', 'scripted', 0, 'heading'), -math.pi / 2, 'targets.scripted[0].heading',
      'does not point into'),
     (('targets', 'scripted', 1, 'speed'), 0.4, 'targets.scripted[1].speed', 'must be in'),
     (('sensing', 'p_detect'), 1.5, 'sensing.p_detect', 'in (0, 1]'),

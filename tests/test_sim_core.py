@@ -210,7 +210,8 @@ def test_a_pass_shorter_than_the_timeframe_is_no_capture():
 def test_collision_stops_the_pursuer_and_is_reported_once():
     sc = load_scenario('paper')
     world = World(sc)
-    # Point pursuer_0, at (2.5, 2.5), at obstacle 0 (x 4.2 to 5.8, y 1.2 to 2.0), then drive.
+    # Put pursuer_0 at (2.5, 2.5), point it at obstacle 0 (x 4.2 to 5.8, y 1.2 to 2.0), drive.
+    world.x[0], world.y[0] = 2.5, 2.5
     world.theta[0] = -math.atan2(2.5 - 1.6, 4.2 - 2.5)
     collisions = []
     for _ in range(400):

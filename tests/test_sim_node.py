@@ -75,11 +75,16 @@ def test_lockstep_arc_matches_closed_form(ros_context):
 
 
 def test_clock_and_detections(ros_context):
-    sim, probe, ex = make(ros_context, scenario='paper', real_time_factor=0.0,
-                          marker_rate=0.0)
+    sim = SimNode(context=ros_context, parameter_overrides=[
+        Parameter('scenario', value='paper'), Parameter('real_time_factor', value=0.0),
+        Parameter('marker_rate', value=0.0)])
+    probe = Probe(ros_context, pursuer=4)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(sim)
+    ex.add_node(probe.node)
     assert spin_until(ex, lambda: probe.clock and probe.clock[-1] >= 14.0, timeout=30.0)
     assert all(b > a for a, b in zip(probe.clock, probe.clock[1:]))
-    # Target 0 of the paper scenario crosses pursuer_0's disc from t ~ 8.8 s.
+    # Target 0 of the paper scenario crosses pursuer_4's disc from t ~ 5.5 s.
     assert probe.detections, 'no detection reached the probe'
     target = scenario_evaders(load_scenario('paper'))[0]
     for d in probe.detections:

@@ -20,7 +20,8 @@ def test_tracker_node_confirms_and_estimates(ros_context):
         Parameter('scenario', value='paper'), Parameter('real_time_factor', value=40.0),
         Parameter('marker_rate', value=0.0)])
     tracker = TrackerNode(context=ros_context, parameter_overrides=[
-        Parameter('scenario', value='paper'), Parameter('use_sim_time', value=True)])
+        Parameter('scenario', value='paper'), Parameter('use_sim_time', value=True),
+        Parameter('k_confirm', value=2)])
     probe = Node('probe', context=ros_context)
     got = {'partial': [], 'confirmed': []}
     for status, topic in (('partial', names.TRACKS_PARTIAL),
@@ -31,17 +32,16 @@ def test_tracker_node_confirms_and_estimates(ros_context):
     for n in (sim, tracker, probe):
         ex.add_node(n)
     assert spin_until(ex, lambda: sim.done, timeout=60.0)
-    # Target 1 crosses three discs (k = 3), target 0 two: one confirmed, one partial.
+    # With the sensors parked, each target of the default scenario crosses two discs: with
+    # k = 2 both are confirmed, after being partial.
     truth = {e.target_id: e for e in sim.world.evaders}
-    confirmed_ids = {t.track_id for t in got['confirmed']}
-    assert len(confirmed_ids) == 1
-    last = list(got['confirmed'])[-1]
-    assert (last.vx, last.vy) == pytest.approx((truth[1].vx, truth[1].vy), abs=0.01)
-    x, y = truth[1].position(last.stamp)
-    assert (last.x, last.y) == pytest.approx((x, y), abs=0.1)
-    partial_ids = {t.track_id for t in got['partial']} - confirmed_ids
-    assert partial_ids, 'target 0 (two passes) should be a partial track'
-    early = [t for t in got['partial'] if t.track_id in partial_ids][-1]
-    assert (early.vx, early.vy) == pytest.approx((truth[0].vx, truth[0].vy), abs=0.01)
+    confirmed = {t.track_id: t for t in got['confirmed']}  # the last estimate of each
+    assert len(confirmed) == 2
+    assert {t.track_id for t in got['partial']} >= set(confirmed)
+    for track in confirmed.values():
+        target = min(truth.values(), key=lambda e: abs(e.vx - track.vx) + abs(e.vy - track.vy))
+        assert (track.vx, track.vy) == pytest.approx((target.vx, target.vy), abs=0.01)
+        x, y = target.position(track.stamp)
+        assert (track.x, track.y) == pytest.approx((x, y), abs=0.1)
     for n in (sim, tracker, probe):
         n.destroy_node()

@@ -23,6 +23,9 @@ setup(
     ),
     license='Apache-2.0',
     entry_points={
-        'console_scripts': [],
+        'console_scripts': [
+            'planner = mp_planner.planner_node:main',
+            'place_sensors = mp_planner.place_cli:main',
+        ],
     },
 )

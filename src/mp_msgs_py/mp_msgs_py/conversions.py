@@ -16,6 +16,8 @@ The layouts are chosen so that a stock ``ros2 topic echo`` shows what each field
 - :class:`TrackEstimate` <-> nav_msgs/Odometry with ``child_frame_id = track_<id>``: position
   and heading as the pose, speed as ``twist.linear.x`` (body frame), the position covariance in
   the pose's and the velocity covariance, rotated into the body frame, in the twist's;
+- track event counts {id: l} <-> std_msgs/Int32MultiArray, two labelled columns
+  (``track_id``, ``events``), one row per live track;
 - waypoints <-> nav_msgs/Path.
 """
 
@@ -32,6 +34,7 @@ from geometry_msgs.msg import (
 )
 from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Int32MultiArray, MultiArrayDimension
 
 from mp_msgs_py import names
 from mp_msgs_py.domain import (
@@ -257,3 +260,18 @@ def track_from_msg(msg: Odometry) -> TrackEstimate:
                          speed * math.cos(heading), speed * math.sin(heading),
                          (float(c[0]), float(c[1]), float(c[6]), float(c[7])),
                          (vxx, vxy, vxy, vyy))
+
+
+def events_to_msg(events: dict[int, int]) -> Int32MultiArray:
+    """Return {track id: event count} as an Int32MultiArray of rows (track_id, events)."""
+    msg = Int32MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label='tracks', size=len(events), stride=2 * len(
+        events)), MultiArrayDimension(label='track_id,events', size=2, stride=2)]
+    msg.data = [int(v) for tid in sorted(events) for v in (tid, events[tid])]
+    return msg
+
+
+def events_from_msg(msg: Int32MultiArray) -> dict[int, int]:
+    """Return {track id: event count} of an array written by :func:`events_to_msg`."""
+    data = list(msg.data)
+    return {data[i]: data[i + 1] for i in range(0, len(data) - 1, 2)}

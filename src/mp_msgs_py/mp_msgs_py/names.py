@@ -23,6 +23,7 @@ INTERCEPT_PATH = 'intercept_path'
 # System-wide.
 TRACKS_PARTIAL = 'tracks/partial'
 TRACKS_CONFIRMED = 'tracks/confirmed'
+TRACK_EVENTS = 'tracks/events'
 GROUND_TRUTH_TARGETS = 'ground_truth/targets'
 TARGET_EXITS = 'ground_truth/exits'
 WORLD_MARKERS = 'markers/world'

@@ -1,10 +1,45 @@
-"""Geometry of the workspace S every node shares: where a straight track leaves it.
+"""Geometry of the workspace S every node shares (plain numpy and shapely, no ROS).
 
-(Plain numpy, no ROS: the simulator moves evaders with it, the tracker and the pursuit
-predict with it.)
+Where a straight track leaves S (the simulator moves evaders with it, the tracker and the
+pursuit predict with it), and a platform's free space C_free (the planner decomposes it,
+the pursuit keeps its robot inside it). C-obstacles grow the obstacles by the platform's
+circumscribed disc with *circumscribed* polygonal arcs (``quad_segs`` segments per quarter
+circle): they contain the true C-obstacle and exceed it by at most
+``rho * (1 / cos(pi / (4 quad_segs)) - 1)``. The boundary of S is shrunk by rho (exact for a
+convex S).
 """
 
+import math
+from typing import Iterable, Sequence
+
 import numpy as np
+from shapely.geometry import Polygon
+from shapely.geometry.base import BaseGeometry
+from shapely.ops import unary_union
+
+DEFAULT_QUAD_SEGS = 8
+
+
+def outer_arc_error(radius: float, quad_segs: int = DEFAULT_QUAD_SEGS) -> float:
+    """Return how far a circumscribed polygonal arc of ``radius`` strays outside the arc."""
+    return radius * (1.0 / math.cos(math.pi / (4 * quad_segs)) - 1.0)
+
+
+def c_obstacles(obstacles: Iterable[Sequence[Sequence[float]]], platform_radius: float,
+                quad_segs: int = DEFAULT_QUAD_SEGS) -> list[Polygon]:
+    """Return each obstacle grown by the platform disc (conservatively, see module doc)."""
+    grow = platform_radius / math.cos(math.pi / (4 * quad_segs))
+    return [Polygon(o).buffer(grow, quad_segs=quad_segs) for o in obstacles]
+
+
+def free_space(boundary: Sequence[Sequence[float]], obstacles: Iterable[Sequence],
+               platform_radius: float, quad_segs: int = DEFAULT_QUAD_SEGS) -> BaseGeometry:
+    """Return C_free: S shrunk by the platform radius, minus the C-obstacles."""
+    inner = Polygon(boundary).buffer(-platform_radius, join_style='mitre')
+    grown = c_obstacles(obstacles, platform_radius, quad_segs)
+    return inner.difference(unary_union(grown)) if grown else inner
+
+
 
 
 def exit_time(boundary: np.ndarray, x: float, y: float, vx: float, vy: float) -> float:

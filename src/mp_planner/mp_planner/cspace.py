@@ -12,42 +12,24 @@ quarter circle, each arc of angle at most pi / 2 / quad_segs:
   misses at most ``r * (1 - cos(pi / (4 quad_segs)))`` of it (safe: every configuration in
   it does see the track).
 
-The boundary of S is shrunk by rho; for a convex S the result is exact.
+The boundary of S is shrunk by rho; for a convex S the result is exact. C-obstacles and the
+free space live in :mod:`mp_msgs_py.workspace` (the pursuit needs them too) and are
+re-exported here.
 """
 
 import math
-from typing import Iterable, Optional, Sequence
+from typing import Optional, Sequence
 
 from shapely.geometry import LineString, MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
-from shapely.ops import unary_union
 
-DEFAULT_QUAD_SEGS = 8
-
-
-def outer_arc_error(radius: float, quad_segs: int = DEFAULT_QUAD_SEGS) -> float:
-    """Return how far a circumscribed polygonal arc of ``radius`` strays outside the arc."""
-    return radius * (1.0 / math.cos(math.pi / (4 * quad_segs)) - 1.0)
+# C-obstacles and the free space are shared with the pursuit (mp_msgs_py.workspace).
+from mp_msgs_py.workspace import c_obstacles, DEFAULT_QUAD_SEGS, free_space, outer_arc_error  # noqa: F401 (re-exported: the planner's C-space API)
 
 
 def inner_arc_error(radius: float, quad_segs: int = DEFAULT_QUAD_SEGS) -> float:
     """Return how far an inscribed polygonal arc of ``radius`` falls inside the arc."""
     return radius * (1.0 - math.cos(math.pi / (4 * quad_segs)))
-
-
-def c_obstacles(obstacles: Iterable[Sequence[Sequence[float]]], platform_radius: float,
-                quad_segs: int = DEFAULT_QUAD_SEGS) -> list[Polygon]:
-    """Return each obstacle grown by the platform disc (conservatively, see module doc)."""
-    grow = platform_radius / math.cos(math.pi / (4 * quad_segs))
-    return [Polygon(o).buffer(grow, quad_segs=quad_segs) for o in obstacles]
-
-
-def free_space(boundary: Sequence[Sequence[float]], obstacles: Iterable[Sequence],
-               platform_radius: float, quad_segs: int = DEFAULT_QUAD_SEGS) -> BaseGeometry:
-    """Return C_free: S shrunk by the platform radius, minus the C-obstacles."""
-    inner = Polygon(boundary).buffer(-platform_radius, join_style='mitre')
-    grown = c_obstacles(obstacles, platform_radius, quad_segs)
-    return inner.difference(unary_union(grown)) if grown else inner
 
 
 def hypothesis_region(points: Sequence[Sequence[float]], half_width: float = 0.0) -> BaseGeometry:

@@ -68,7 +68,8 @@ def intercept_command(x: float, y: float, theta: float, target: TargetEstimate,
     The path is re-solved at every call from the current estimate (receding horizon). On the
     arc the pursuer drives at v_max turning at w_max; once less than one step of turning is
     left it steers at the interception point (heading feedback), slowing down if it would
-    arrive before the target. Within ``handover`` metres it switches to :func:`track_target`.
+    arrive before the target. Within ``handover`` metres, and when no interception can be
+    proven (the solution's status says why), it uses :func:`track_target`.
     """
     if math.hypot(target.x - x, target.y - y) <= handover:
         v, w = track_target(x, y, theta, target, limits)
@@ -76,7 +77,10 @@ def intercept_command(x: float, y: float, theta: float, target: TargetEstimate,
     sol = solve(x, y, theta, limits.v_max, limits.w_max, target.x, target.y, target.vx,
                 target.vy, horizon)
     if sol.status is not Status.OK:
-        return 0.0, 0.0, sol
+        # No interception can be proven (the target beside the pursuer, inside its turning
+        # circle, or about to leave): chase it with the tracking law all the same.
+        v, w = track_target(x, y, theta, target, limits)
+        return v, w, sol
     if sol.psi > limits.w_max * limits.dt:
         return limits.v_max, sol.turn * limits.w_max, sol
     err = wrap(math.atan2(sol.y - y, sol.x - x) - theta)

@@ -1,20 +1,20 @@
 """The ``pursuit`` node (one per pursuer, in its namespace): from plans and tracks to cmd_vel.
 
 Assigned a target (``target`` >= 0), it intercepts that track on the minimal-time path
-(re-solved every step), going around obstacles through the cell graph when the straight
+(re-solved every step), going around obstacles (a visibility-graph route) when the straight
 part would cross one, and tracks it once close. Otherwise it follows its ``plan``. A
 watchdog stops the robot (zero ``cmd_vel``) when its odometry, plan or track is stale.
 With ``answer_odometry`` it answers each odometry message with one command, which the
 simulator's lockstep mode waits for.
 """
 
+from functools import partial
 import math
 import sys
 from typing import Optional
 
 from geometry_msgs.msg import PointStamped, Twist
 from nav_msgs.msg import Odometry, Path
-import networkx as nx
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -32,12 +32,19 @@ from std_msgs.msg import Int32
 from mp_msgs_py import conversions as cv, names, qos
 from mp_msgs_py.domain import TrackEstimate
 from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario, ScenarioError
-from mp_msgs_py.workspace import exit_time
-from mp_planner.channel import smooth_waypoints
-from mp_planner.cspace import free_space
-from mp_planner.decomposition import decompose
-from mp_pursuit.controllers import follow_waypoints, intercept_command, Limits, TargetEstimate
+from mp_msgs_py.workspace import exit_time, free_space
+from mp_pursuit.controllers import (
+    follow_waypoints,
+    intercept_command,
+    Limits,
+    TargetEstimate,
+    wrap,
+)
+from mp_pursuit.detour import DetourPlanner
 from mp_pursuit.intercept import path_points, Status
+
+SEPARATION = 0.15
+"""Clearance (m) kept between platforms, beyond their radii."""
 
 
 def _range(lo: float, hi: float) -> list[FloatingPointRange]:
@@ -70,7 +77,7 @@ class PursuitNode(Node):
         self.declare_parameter('track_timeout', 2.0, ParameterDescriptor(
             description='Stop pursuing a track not updated for this long (s)',
             floating_point_range=_range(0.05, 600.0)))
-        self.declare_parameter('handover', 0.15, ParameterDescriptor(
+        self.declare_parameter('handover', 0.5, ParameterDescriptor(
             description='Distance (m) below which the pursuer tracks the target directly',
             floating_point_range=_range(0.0, 5.0)))
         self.declare_parameter('waypoint_tolerance', 0.1, ParameterDescriptor(
@@ -91,7 +98,7 @@ class PursuitNode(Node):
         self._free = free_space(sc.boundary, sc.obstacles, self.spec.platform_radius)
         self._free_prep = prep(self._free)
         self._workspace = prep(Polygon(sc.boundary))
-        self._cells = None  # decomposed on the first detour
+        self._detours: Optional[DetourPlanner] = None  # built on the first detour
         self._limits = Limits(self.spec.v_max, self.spec.w_max,
                               1.0 / self.get_parameter('control_rate').value)
         self._odom: Optional[tuple[float, object]] = None
@@ -113,6 +120,14 @@ class PursuitNode(Node):
         self.create_subscription(
             Odometry, names.system_topic(self.get_namespace(), names.TRACKS_CONFIRMED),
             self._on_track, qos.SENSOR_STREAM)
+        # The other robots are obstacles too: their platforms, from their odometry.
+        self._others: dict[int, tuple[float, float, float]] = {}
+        for j, other in enumerate(sc.pursuers):
+            if j != index:
+                self.create_subscription(
+                    Odometry, names.system_topic(self.get_namespace(),
+                                                 names.pursuer_topic(j, names.ODOM)),
+                    partial(self._on_other, j, other.platform_radius), qos.SENSOR_STREAM)
         if not self.get_parameter('answer_odometry').value:
             self.create_timer(self._limits.dt, self._on_control)
         self.create_timer(0.1, self._on_watchdog, clock=self._wall)
@@ -134,6 +149,10 @@ class PursuitNode(Node):
         self._odom_wall = self._wall.now().nanoseconds * 1e-9
         if self.get_parameter('answer_odometry').value:
             self._on_control()
+
+    def _on_other(self, j: int, radius: float, msg: Odometry) -> None:
+        _, s = cv.state_from_odometry(msg)
+        self._others[j] = (s.x, s.y, radius)
 
     def _on_plan(self, msg: Path) -> None:
         self._plan_stamp, self._plan = cv.path_from_msg(msg)
@@ -176,15 +195,34 @@ class PursuitNode(Node):
         else:
             v, w = 0.0, 0.0
         if v > 0.0 and not self._safe(s, v, w):
-            v = 0.0  # never drive the platform out of the free space; turning is safe
+            v, w = self._avoid(s, v, w)
         self._stopped_reason = ''
         self._cmd_pub.publish(cv.twist_to_msg(v, w))
 
-    def _safe(self, s, v: float, w: float) -> bool:
-        dt = 2.0 * self._limits.dt
-        x = s.x + v * dt * math.cos(s.theta + 0.5 * w * dt)
-        y = s.y + v * dt * math.sin(s.theta + 0.5 * w * dt)
-        return self._free_prep.covers(LineString([(s.x, s.y), (x, y)]))
+    def _safe(self, s, v: float, w: float, heading: Optional[float] = None) -> bool:
+        """Return whether the next steps keep the platform in C_free and off other robots."""
+        dt = 4.0 * self._limits.dt
+        h = s.theta + 0.5 * w * dt if heading is None else heading
+        x, y = s.x + v * dt * math.cos(h), s.y + v * dt * math.sin(h)
+        if not self._free_prep.covers(LineString([(s.x, s.y), (x, y)])):
+            return False
+        need = self.spec.platform_radius + SEPARATION
+        for ox, oy, r in self._others.values():
+            gap = math.hypot(x - ox, y - oy)
+            if gap < need + r and gap < math.hypot(s.x - ox, s.y - oy):
+                return False  # closer than allowed, and closing in
+        return True
+
+    def _avoid(self, s, v: float, w: float) -> tuple[float, float]:
+        """Steer to the clear heading nearest the wanted one; turn on the spot if none."""
+        wanted = s.theta + 0.5 * w * 4.0 * self._limits.dt
+        for offset in (0.5, -0.5, 1.0, -1.0, 1.5, -1.5, 2.2, -2.2):
+            heading = wanted + offset
+            if self._safe(s, v, 0.0, heading):
+                err = wrap(heading - s.theta)
+                turn = max(-self.spec.w_max, min(self.spec.w_max, 3.0 * err))
+                return (v * math.cos(err) if abs(err) < math.pi / 4 else 0.0), turn
+        return 0.0, w
 
     def _pursue(self, now: float, s) -> tuple[float, float]:
         track = self._tracks.get(self._target)
@@ -204,21 +242,18 @@ class PursuitNode(Node):
             self._point_pub.publish(_point(now, sol.x, sol.y))
             self._path_pub.publish(cv.path_to_msg(now, path))
         elif sol.status is not Status.ALREADY_THERE:
-            self.get_logger().warn(f'track {self._target}: no interception ({sol.status.value})',
+            self.get_logger().warn(f'track {self._target}: no interception can be proven '
+                                   f'({sol.status.value}): tracking it',
                                    throttle_duration_sec=5.0)
         return v, w
 
     def _detour(self, s, goal) -> tuple[float, float, list]:
-        """Go around obstacles: shortest cell path to the goal's cell, smoothed."""
-        if self._cells is None:
-            self._cells = decompose(self._free)
-        d = self._cells
-        a, b = d.locate(s.x, s.y, tolerance=0.5), d.locate(goal[0], goal[1], tolerance=0.5)
-        if a is None or b is None:
+        """Go around obstacles: the shortest route to the goal in C_free."""
+        if self._detours is None:
+            self._detours = DetourPlanner(self._free)
+        route = self._detours.route((s.x, s.y), goal)
+        if route is None:
             return 0.0, 0.0, [(s.x, s.y)]
-        cells = nx.shortest_path(d.graph, a, b, weight='distance')
-        mids = [d.graph.edges[u, v]['midpoint'] for u, v in zip(cells, cells[1:])]
-        route = smooth_waypoints(d.free, (s.x, s.y), [*mids, goal])
         v, w, _ = follow_waypoints(s.x, s.y, s.theta, route, self._limits)
         return v, w, [(s.x, s.y), *route]
 

@@ -39,15 +39,26 @@ class NodeSpec:
 
 
 def node_specs(scenario: Scenario, scenario_path: str, bag: Optional[Path],
-               real_time_factor: float, lockstep: bool) -> list[NodeSpec]:
+               real_time_factor: float, lockstep: bool,
+               sim_only: bool = False) -> list[NodeSpec]:
     """Return the processes of a run, in start order (the recorder first, stopped last)."""
     common = {'scenario': scenario_path}
+    timed = {**common, 'use_sim_time': True}
     specs = []
     if bag is not None:
         specs.append(NodeSpec('recorder', 'recorder',
                               params={'output': str(bag), 'use_sim_time': True}))
+    n = 0 if sim_only else len(scenario.pursuers)
+    if not sim_only:
+        specs.append(NodeSpec('tracker', 'tracker', params=timed))
+        specs.append(NodeSpec('planner', 'planner', params=timed))
+    for i in range(n):
+        specs.append(NodeSpec(f'pursuit_{i}', 'pursuit', namespace=f'pursuer_{i}', params={
+            **timed, 'answer_odometry': lockstep}))
+    # The sim last: it holds its first step until the others (and the recorder) listen.
     specs.append(NodeSpec('sim', 'sim', params={
         **common, 'real_time_factor': real_time_factor, 'lockstep': lockstep,
+        'expected_controllers': n if lockstep else 0, 'lockstep_timeout': 5.0,
         'wait_for_subscribers': bag is not None}))
     return specs
 
@@ -61,7 +72,8 @@ def _ros_value(value: object) -> str:
 def command_line(spec: NodeSpec) -> list[str]:
     """Return the command that starts ``spec`` (an executable of this environment)."""
     exe = shutil.which(spec.executable) or str(Path(sys.executable).parent / spec.executable)
-    cmd = [exe, '--ros-args', '-r', f'__node:={spec.name}']
+    node_name = 'pursuit' if spec.namespace else spec.name
+    cmd = [exe, '--ros-args', '-r', f'__node:={node_name}']
     if spec.namespace:
         cmd += ['-r', f'__ns:=/{spec.namespace}']
     for key, value in spec.params.items():
@@ -189,13 +201,16 @@ def build_parser() -> argparse.ArgumentParser:
                         help='scenario file, or a shipped scenario name (default: %(default)s)')
     parser.add_argument('--output', type=Path, default=None,
                         help='run folder (default: output/<scenario name>)')
-    parser.add_argument('--real-time-factor', type=float, default=0.0,
-                        help='sim seconds per wall second, 0 = as fast as possible '
-                        '(default: %(default)s)')
+    parser.add_argument('--real-time-factor', type=float, default=3.0,
+                        help='sim seconds per wall second, 0 = as fast as possible; the '
+                        'planner and tracker are not in the lockstep loop, so keep it at '
+                        'what they sustain (default: %(default)s)')
     parser.add_argument('--no-lockstep', dest='lockstep', action='store_false',
                         help='let the sim run free instead of waiting for the controllers')
     parser.add_argument('--no-record', dest='record', action='store_false',
                         help='do not record a bag (no summary or figure either)')
+    parser.add_argument('--sim-only', action='store_true',
+                        help='run the simulator (and recorder) alone: the robots stand still')
     parser.add_argument('--time-limit', type=float, default=None,
                         help='wall seconds after which the run is stopped as failed')
     return parser
@@ -219,7 +234,8 @@ def main(argv: Optional[list[str]] = None) -> int:
         print(f'marco_polo: error: {exc}', file=sys.stderr)
         return 2
     bag = output / 'bag' if args.record else None
-    specs = node_specs(scenario, scenario.source, bag, args.real_time_factor, args.lockstep)
+    specs = node_specs(scenario, scenario.source, bag, args.real_time_factor, args.lockstep,
+                       args.sim_only)
     print(f'marco_polo: {scenario.name}: {", ".join(s.name for s in specs)} -> {output}')
     status = run(specs, output, time_limit=args.time_limit)
     if status == 0 and bag is not None:

@@ -4,8 +4,9 @@ Track layout (no single standard message holds a track): one nav_msgs/Odometry p
 and update, ``child_frame_id`` ``track_<id>``, position at the stamp with its covariance,
 heading as the orientation, speed as ``twist.linear.x`` with the velocity covariance (body
 frame); partial tracks (0 < l < k events) on ``tracks/partial``, confirmed ones (l >= k) on
-``tracks/confirmed``. The event count l and the hypothesised rest of the line are in the
-markers (``markers/tracks``: a line per hypothesis, a label ``track_<id>: l/k``).
+``tracks/confirmed``. The event counts l are on ``tracks/events`` (rows: track id, l); the
+hypothesised rest of each line is in the markers (``markers/tracks``: a band per hypothesis,
+a label ``track_<id>: l/k``).
 """
 
 from functools import partial
@@ -22,12 +23,12 @@ from rcl_interfaces.msg import (
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from std_msgs.msg import ColorRGBA
+from std_msgs.msg import ColorRGBA, Int32MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
 from mp_msgs_py import conversions as cv, names, qos
 from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario, ScenarioError
-from mp_tracker.tracker import CONFIRMED, PARTIAL, Tracker, TrackerConfig
+from mp_tracker.tracker import CONFIRMED, PARTIAL, TENTATIVE, Tracker, TrackerConfig
 
 FROM_SCENARIO = 0.0
 
@@ -91,6 +92,8 @@ class TrackerNode(Node):
                                                     qos.SENSOR_STREAM)
         self._marker_pub = self.create_publisher(MarkerArray, names.TRACK_MARKERS,
                                                  qos.SENSOR_STREAM)
+        self._events_pub = self.create_publisher(Int32MultiArray, names.TRACK_EVENTS,
+                                                 qos.SENSOR_STREAM)
         for i in range(len(sc.pursuers)):
             self.create_subscription(
                 PoseWithCovarianceStamped, names.pursuer_topic(i, names.DETECTIONS),
@@ -124,6 +127,9 @@ class TrackerNode(Node):
                         f'{self.tracker.config.k_confirm} events at t={now:.2f} s')
                 markers.markers += self._markers(track, status, now)
         self._marker_pub.publish(markers)
+        self._events_pub.publish(cv.events_to_msg({
+            t.track_id: t.event_count() for t in self.tracker.tracks.values()
+            if self.tracker.status(t) != TENTATIVE}))
 
     def _markers(self, track, status: str, now: float) -> list[Marker]:
         hyp = track.hypothesis(now, self.tracker.boundary)

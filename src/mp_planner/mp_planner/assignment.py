@@ -1,0 +1,100 @@
+"""Which pursuer does what: pursue a confirmed track, observe a hypothesised one, or detect.
+
+ROS-free rules of the paper's upper-level controller (Section IV-V):
+
+- a confirmed track without a pursuer gets the free pursuer with the shortest predicted
+  interception time (one pursuer per target, kept until the target is captured or lost);
+- every other pursuer takes its maximum-reward channel, where a hypothesised track may be
+  credited to one pursuer only: the channels are taken in order of reward, and a pursuer
+  whose best channel credits a track already claimed is re-planned without that track.
+"""
+
+from dataclasses import dataclass
+import math
+from typing import Mapping, Sequence
+
+import numpy as np
+from shapely.geometry.base import BaseGeometry
+
+from mp_msgs_py.domain import TrackEstimate
+from mp_msgs_py.workspace import exit_time
+from mp_planner.channel import Weights
+from mp_planner.replan import DetectionPlan, plan_detection, PursuerState, TrackHypothesis
+from mp_pursuit.intercept import solve, Status
+
+
+@dataclass(frozen=True)
+class PursuerInfo:
+    """What the planner knows of a pursuer."""
+
+    x: float
+    y: float
+    theta: float
+    sensor_radius: float
+    v_max: float
+    w_max: float
+
+
+def pick_pursuer(track: TrackEstimate, pursuers: Mapping[int, PursuerInfo],
+                 boundary: Sequence[Sequence[float]]) -> tuple[int, float] | None:
+    """Return ``(pursuer, time)`` of the shortest predicted interception, or None."""
+    horizon = exit_time(np.asarray(boundary), track.x, track.y, track.vx, track.vy)
+    best = None
+    for i, p in pursuers.items():
+        sol = solve(p.x, p.y, p.theta, p.v_max, p.w_max, track.x, track.y, track.vx,
+                    track.vy, horizon)
+        if sol.status in (Status.OK, Status.ALREADY_THERE) and (best is None or
+                                                                sol.time < best[1]):
+            best = (i, sol.time)
+    return best
+
+
+def plan_free_pursuers(boundary: np.ndarray, free: BaseGeometry,
+                       pursuers: Mapping[int, PursuerInfo], all_pursuers: Sequence[PursuerInfo],
+                       tracks: Sequence[TrackHypothesis], k: int, weights: Weights,
+                       seeing: Mapping[int, set] | None = None) -> dict[int, DetectionPlan]:
+    """Return each free pursuer's channel, with every hypothesised track credited once.
+
+    ``seeing[i]`` are the tracks pursuer i's disc covers now: its continued detections would
+    extend the current event, not make a new one, so it gets no credit for them.
+    """
+    states = [PursuerState(p.x, p.y, p.sensor_radius) for p in all_pursuers]
+    seeing = seeing or {}
+
+    def plan_one(i: int, excluded: set) -> DetectionPlan | None:
+        own = [t for t in tracks if t.track_id not in excluded | seeing.get(i, set())]
+        out = plan_detection(boundary, free, states, own, k, weights, movable=[i])
+        return out[0] if out else None
+
+    plans = {i: p for i in pursuers if (p := plan_one(i, set())) is not None}
+    claimed: set = set()
+    final: dict[int, DetectionPlan] = {}
+    for i in sorted(plans, key=lambda i: -plans[i].channel.reward):
+        plan = plans[i]
+        if plan.channel.credited & claimed:
+            plan = plan_one(i, claimed)
+            if plan is None:
+                continue
+        claimed |= plan.channel.credited
+        final[i] = plan
+    return final
+
+
+def seen_by(pursuers: Mapping[int, PursuerInfo], tracks: Sequence[TrackEstimate],
+            margin: float = 0.3) -> dict[int, set]:
+    """Return, per pursuer, the tracks whose predicted position its disc (+ margin) covers."""
+    return {i: {t.track_id for t in tracks
+                if math.hypot(t.x - p.x, t.y - p.y) <= p.sensor_radius + margin}
+            for i, p in pursuers.items()}
+
+
+def hypothesis_of(track: TrackEstimate, boundary: Sequence[Sequence[float]],
+                  sigmas: float = 2.0) -> TrackHypothesis | None:
+    """Return the rest of a track's line inside S as a band, or None once it has left."""
+    leave = exit_time(np.asarray(boundary), track.x, track.y, track.vx, track.vy)
+    if not math.isfinite(leave) or leave <= 0.0:
+        return None
+    far = (track.x + track.vx * leave, track.y + track.vy * leave)
+    var = track.position_cov[0] + track.velocity_cov[0] * leave ** 2
+    return TrackHypothesis(track.track_id, ((track.x, track.y), far),
+                           max(sigmas * math.sqrt(max(var, 0.0)), 0.05))
