@@ -17,7 +17,8 @@ pytestmark = pytest.mark.ros
 @pytest.mark.slow
 def test_tracker_node_confirms_and_estimates(ros_context):
     sim = SimNode(context=ros_context, parameter_overrides=[
-        Parameter('scenario', value='paper'), Parameter('real_time_factor', value=40.0),
+        # One executor serves all three nodes here: at 40x the tracker can be starved.
+        Parameter('scenario', value='paper'), Parameter('real_time_factor', value=10.0),
         Parameter('marker_rate', value=0.0)])
     tracker = TrackerNode(context=ros_context, parameter_overrides=[
         Parameter('scenario', value='paper'), Parameter('use_sim_time', value=True),
@@ -31,7 +32,7 @@ def test_tracker_node_confirms_and_estimates(ros_context):
     ex = SingleThreadedExecutor(context=ros_context)
     for n in (sim, tracker, probe):
         ex.add_node(n)
-    assert spin_until(ex, lambda: sim.done, timeout=60.0)
+    assert spin_until(ex, lambda: sim.done, timeout=90.0)
     # With the sensors parked, each target of the default scenario crosses two discs: with
     # k = 2 both are confirmed, after being partial.
     truth = {e.target_id: e for e in sim.world.evaders}

@@ -52,11 +52,14 @@ def pick_pursuer(track: TrackEstimate, pursuers: Mapping[int, PursuerInfo],
 def plan_free_pursuers(boundary: np.ndarray, free: BaseGeometry,
                        pursuers: Mapping[int, PursuerInfo], all_pursuers: Sequence[PursuerInfo],
                        tracks: Sequence[TrackHypothesis], k: int, weights: Weights,
-                       seeing: Mapping[int, set] | None = None) -> dict[int, DetectionPlan]:
+                       seeing: Mapping[int, set] | None = None,
+                       committed: Mapping[int, int] | None = None) -> dict[int, DetectionPlan]:
     """Return each free pursuer's channel, with every hypothesised track credited once.
 
     ``seeing[i]`` are the tracks pursuer i's disc covers now: its continued detections would
     extend the current event, not make a new one, so it gets no credit for them.
+    ``committed[i]`` is the track pursuer i was sent to observe: it is planned first, for
+    that track alone, so that replanning does not hand the track back and forth.
     """
     states = [PursuerState(p.x, p.y, p.sensor_radius) for p in all_pursuers]
     seeing = seeing or {}
@@ -66,9 +69,18 @@ def plan_free_pursuers(boundary: np.ndarray, free: BaseGeometry,
         out = plan_detection(boundary, free, states, own, k, weights, movable=[i])
         return out[0] if out else None
 
-    plans = {i: p for i in pursuers if (p := plan_one(i, set())) is not None}
     claimed: set = set()
     final: dict[int, DetectionPlan] = {}
+    for i, tid in sorted((committed or {}).items()):
+        if i not in pursuers:
+            continue
+        own = [t for t in tracks if t.track_id == tid and tid not in claimed]
+        out = plan_detection(boundary, free, states, own, k, weights, movable=[i])
+        if out and tid in out[0].channel.credited:
+            final[i] = out[0]
+            claimed.add(tid)
+    plans = {i: p for i in pursuers if i not in final and
+             (p := plan_one(i, claimed)) is not None}
     for i in sorted(plans, key=lambda i: -plans[i].channel.reward):
         plan = plans[i]
         if plan.channel.credited & claimed:

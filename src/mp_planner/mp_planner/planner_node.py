@@ -67,7 +67,8 @@ class PlannerNode(Node):
         self._partial: dict[int, object] = {}
         self._confirmed: dict[int, object] = {}
         self._events: dict[int, int] = {}
-        self.assigned: dict[int, int] = {}  # pursuer -> track
+        self.assigned: dict[int, int] = {}  # pursuer -> track it pursues
+        self._observing: dict[int, tuple[int, int]] = {}  # pursuer -> (track, events then)
         self._captured: set[int] = set()
         self._modes: dict[int, str] = {}
         self._targets: dict[int, int] = {}
@@ -162,9 +163,20 @@ class PlannerNode(Node):
                     hyps.append(hyp)
                     current.append(_at(track, now))
         free = {i: p for i, p in info.items() if i not in self.assigned}
-        plans = plan_free_pursuers(self.scenario.boundary, self._free, free,
-                                   list(info.values()), hyps, self.scenario.k_coverage,
-                                   self._weights, seen_by(free, current)) if free else {}
+        # An observer stays committed until its track gains an event, or is confirmed or lost.
+        live = {h.track_id for h in hyps}
+        self._observing = {i: (tid, n) for i, (tid, n) in self._observing.items()
+                           if i in free and tid in live and self._events.get(tid, 0) == n}
+        plans = plan_free_pursuers(
+            self.scenario.boundary, self._free, free, list(info.values()), hyps,
+            self.scenario.k_coverage, self._weights, seen_by(free, current),
+            {i: tid for i, (tid, _) in self._observing.items()}) if free else {}
+        for i, plan in plans.items():
+            if plan.channel.credited and i not in self._observing:
+                tid = min(plan.channel.credited)
+                self._observing[i] = (tid, self._events.get(tid, 0))
+            elif not plan.channel.credited:
+                self._observing.pop(i, None)
         markers = MarkerArray()
         clear = Marker()
         clear.action = Marker.DELETEALL

@@ -221,7 +221,9 @@ class PursuitNode(Node):
             if self._safe(s, v, 0.0, heading):
                 err = wrap(heading - s.theta)
                 turn = max(-self.spec.w_max, min(self.spec.w_max, 3.0 * err))
-                return (v * math.cos(err) if abs(err) < math.pi / 4 else 0.0), turn
+                forward = v * math.cos(err) if abs(err) < math.pi / 4 else 0.0
+                # The robot moves along its current heading while it turns: check that.
+                return (forward if self._safe(s, forward, turn) else 0.0), turn
         return 0.0, w
 
     def _pursue(self, now: float, s) -> tuple[float, float]:

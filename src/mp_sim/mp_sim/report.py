@@ -2,6 +2,7 @@
 
 from dataclasses import dataclass
 import json
+import math
 from pathlib import Path
 
 import matplotlib
@@ -29,10 +30,19 @@ def summarize_run(scenario: Scenario, run: RunData) -> dict:
     period = 1.0 / scenario.sensing.rate
     captures = {c.target_id: c for c in run.captures}
     exits = {e.target_id: e for e in run.exits}
+    confirmed = {}
+    for _, (t, x, y) in sorted(run.confirmed.items(), key=lambda kv: kv[1][0]):
+        # Which target a confirmed track is: the one nearest its estimate then (evaluation).
+        near = [(math.hypot(np.interp(t, tr[:, 0], tr[:, 1]) - x,
+                            np.interp(t, tr[:, 0], tr[:, 2]) - y), tid)
+                for tid, tr in run.targets.items() if tr[0, 0] <= t <= tr[-1, 0] + 1.0]
+        if near and min(near)[0] < 1.0:
+            confirmed.setdefault(min(near)[1], t)
     targets = []
     for tid, truth in run.targets.items():
         dets = by_target[tid]
         targets.append({
+            'confirmed': confirmed.get(tid),
             'id': tid, 'entered': float(truth[0, 0]),
             'first_detection': float(dets[0, 0]) if len(dets) else None,
             'detections': int(len(dets)), 'events': detection_events(dets, period),
@@ -46,6 +56,8 @@ def summarize_run(scenario: Scenario, run: RunData) -> dict:
         'scenario': scenario.name, 'duration': run.end_time,
         'targets_entered': len(run.targets),
         'targets_detected': sum(t['first_detection'] is not None for t in targets),
+        'targets_confirmed': len(confirmed),
+        'mode_changes': [{'t': t, 'pursuer': i, 'mode': m} for t, i, m in run.modes if t > 0],
         'targets_captured': len(captures), 'targets_left': len(exits),
         'detections': int(len(run.detections)),
         'false_alarms': int(len(run.detections) - n_attributed),
@@ -57,7 +69,8 @@ def summary_text(s: dict) -> str:
     """Return the summary as the lines printed at the end of a run."""
     lines = [f"summary of {s['scenario']} ({s['duration']:.1f} s simulated):",
              f"  targets: {s['targets_entered']} entered, {s['targets_detected']} detected, "
-             f"{s['targets_captured']} captured, {s['targets_left']} left S",
+             f"{s['targets_confirmed']} confirmed, {s['targets_captured']} captured, "
+             f"{s['targets_left']} left S",
              f"  detections: {s['detections']} ({s['false_alarms']} not near a target)",
              f"  collisions: {s['collisions']}",
              '  distance driven: ' + ', '.join(
@@ -69,8 +82,10 @@ def summary_text(s: dict) -> str:
         by = '' if t['captured_by'] is None else f" by pursuer_{t['captured_by']}"
         lines.append(f"  target_{t['id']}: entered {at(t['entered'])}, first detected "
                      f"{at(t['first_detection'])}, {t['events']} detection events "
-                     f"({t['detections']} detections), captured {at(t['captured'])}{by}, "
-                     f"left {at(t['left'])}")
+                     f"({t['detections']} detections), confirmed {at(t['confirmed'])}, "
+                     f"captured {at(t['captured'])}{by}, left {at(t['left'])}")
+    for m in s['mode_changes']:
+        lines.append(f"  {m['t']:7.2f} s  pursuer_{m['pursuer']}: {m['mode']}")
     return '\n'.join(lines)
 
 

@@ -27,6 +27,10 @@ class RunData:
     exits: list = field(default_factory=list)
     collisions: list = field(default_factory=list)
     """``(t, pursuer, x, y)`` each."""
+    confirmed: dict = field(default_factory=dict)
+    """Per confirmed track, its first confirmed estimate ``(t, x, y)``."""
+    modes: list = field(default_factory=list)
+    """``(t, pursuer, mode)``: every mode change the planner published."""
     end_time: float = 0.0
 
 
@@ -40,7 +44,7 @@ def load_run(bag: Path) -> RunData:
     pursuers: dict[int, list] = {}
     targets: dict[int, list] = {}
     dets = []
-    for topic, _, msg in messages(Path(bag)):
+    for topic, stamp, msg in messages(Path(bag)):
         leaf = topic.rsplit('/', 1)[-1]
         if topic.startswith(f'/{names.PURSUER_PREFIX}'):
             i = _topic_index(topic)
@@ -52,6 +56,8 @@ def load_run(bag: Path) -> RunData:
                 dets.append((d.stamp, i, d.x, d.y))
             elif leaf == names.CAPTURES:
                 run.captures.append(cv.capture_from_msg(msg, i))
+            elif leaf == names.MODE:
+                run.modes.append((stamp * 1e-9, i, msg.data))
             elif leaf == names.COLLISIONS:
                 run.collisions.append((cv.time_from_msg(msg.header.stamp), i, msg.point.x,
                                        msg.point.y))
@@ -62,6 +68,9 @@ def load_run(bag: Path) -> RunData:
             run.exits.append(cv.target_from_msg(msg))
         elif topic == names.CLOCK:
             run.end_time = max(run.end_time, cv.time_from_msg(msg.clock))
+        elif topic == f'/{names.TRACKS_CONFIRMED}':
+            track = cv.track_from_msg(msg)
+            run.confirmed.setdefault(track.track_id, (track.stamp, track.x, track.y))
     run.pursuers = {i: np.array(v) for i, v in sorted(pursuers.items())}
     run.targets = {i: np.array(v) for i, v in sorted(targets.items())}
     if dets:
