@@ -17,15 +17,14 @@ from typing import Optional
 
 from geometry_msgs.msg import Point
 from nav_msgs.msg import Odometry, Path
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from std_msgs.msg import ColorRGBA, Int32, Int32MultiArray, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from mp_msgs_py import conversions as cv, names, qos
-from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario, ScenarioError
+from mp_msgs_py.nodes import float_range, int_range, run
+from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario
 from mp_planner.assignment import (
     hypothesis_of,
     pick_pursuer,
@@ -37,10 +36,6 @@ from mp_planner.channel import Weights
 from mp_planner.cspace import free_space
 
 
-def _range(lo: float, hi: float) -> list[FloatingPointRange]:
-    return [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-
-
 class PlannerNode(Node):
     """Decides every pursuer's mode, target and plan."""
 
@@ -50,14 +45,14 @@ class PlannerNode(Node):
         self.declare_parameter('scenario', DEFAULT_SCENARIO, d(
             description='Scenario file, or the name of a shipped scenario', read_only=True))
         self.declare_parameter('replan_rate', 1.0, d(
-            description='Replans per simulated second', floating_point_range=_range(0.01, 100.0),
-            read_only=True))
+            description='Replans per simulated second',
+            floating_point_range=float_range(0.01, 100.0), read_only=True))
         self.declare_parameter('hypothesis_events', 2, d(
             description='Events after which a partial track is hypothesised (observed)',
-            integer_range=[IntegerRange(from_value=1, to_value=100, step=1)]))
+            integer_range=int_range(1, 100)))
         self.declare_parameter('track_timeout', 1.5, d(
             description='A track not updated for this long (s) is forgotten',
-            floating_point_range=_range(0.1, 600.0)))
+            floating_point_range=float_range(0.1, 600.0)))
         sc = load_scenario(self.get_parameter('scenario').value)
         self.scenario = sc
         self._weights = Weights(sc.w1, sc.w2, sc.w3)
@@ -218,23 +213,7 @@ def _plan_marker(stamp: float, index: int, start, waypoints) -> Marker:
 
 def main(args: Optional[list[str]] = None) -> int:
     """Run the planner until Ctrl-C."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PlannerNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except ScenarioError as exc:
-        print(f'planner: error: {exc}', file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run(PlannerNode, 'planner', args)
 
 
 if __name__ == '__main__':

@@ -16,14 +16,10 @@ from typing import Optional
 from geometry_msgs.msg import PointStamped, Twist
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
     ParameterDescriptor,
     SetParametersResult,
 )
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from shapely.geometry import LineString, Point, Polygon
 from shapely.prepared import prep
@@ -31,6 +27,7 @@ from std_msgs.msg import Int32
 
 from mp_msgs_py import conversions as cv, names, qos
 from mp_msgs_py.domain import TrackEstimate
+from mp_msgs_py.nodes import ConfigurationError, float_range, int_range, run
 from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario, ScenarioError
 from mp_msgs_py.workspace import exit_time, free_space
 from mp_pursuit.controllers import (
@@ -47,10 +44,6 @@ SEPARATION = 0.15
 """Clearance (m) kept between platforms, beyond their radii."""
 
 
-def _range(lo: float, hi: float) -> list[FloatingPointRange]:
-    return [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-
-
 class PursuitNode(Node):
     """Turns this pursuer's assignment, plan and the tracks into velocity commands."""
 
@@ -60,36 +53,41 @@ class PursuitNode(Node):
             description='Scenario file, or the name of a shipped scenario', read_only=True))
         self.declare_parameter('pursuer', -1, ParameterDescriptor(
             description='Index of this pursuer; -1 takes it from the namespace pursuer_<i>',
-            integer_range=[IntegerRange(from_value=-1, to_value=1000, step=1)],
+            integer_range=int_range(-1, 1000),
             read_only=True))
         self.declare_parameter('control_rate', 20.0, ParameterDescriptor(
             description='Commands per simulated second (unless answer_odometry)',
-            floating_point_range=_range(0.1, 1000.0), read_only=True))
+            floating_point_range=float_range(0.1, 1000.0), read_only=True))
         self.declare_parameter('answer_odometry', False, ParameterDescriptor(
             description='Answer each odometry message with one command (lockstep)',
             read_only=True))
         self.declare_parameter('odom_timeout', 0.5, ParameterDescriptor(
             description='Stop when the odometry is older than this (s, sim time; also wall '
-            'seconds without any odometry)', floating_point_range=_range(0.01, 60.0)))
+            'seconds without any odometry)', floating_point_range=float_range(0.01, 60.0)))
         self.declare_parameter('plan_timeout', 30.0, ParameterDescriptor(
             description='Ignore a plan older than this (s)',
-            floating_point_range=_range(0.1, 3600.0)))
+            floating_point_range=float_range(0.1, 3600.0)))
         self.declare_parameter('track_timeout', 2.0, ParameterDescriptor(
             description='Stop pursuing a track not updated for this long (s)',
-            floating_point_range=_range(0.05, 600.0)))
+            floating_point_range=float_range(0.05, 600.0)))
         self.declare_parameter('handover', 0.5, ParameterDescriptor(
             description='Distance (m) below which the pursuer tracks the target directly',
-            floating_point_range=_range(0.0, 5.0)))
+            floating_point_range=float_range(0.0, 5.0)))
         self.declare_parameter('waypoint_tolerance', 0.1, ParameterDescriptor(
             description='Distance (m) at which a waypoint counts as reached',
-            floating_point_range=_range(0.01, 5.0)))
+            floating_point_range=float_range(0.01, 5.0)))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         sc = load_scenario(self.get_parameter('scenario').value)
         index = self.get_parameter('pursuer').value
         if index < 0:
-            index = names.parse_indexed(self.get_namespace().strip('/').rsplit('/', 1)[-1],
-                                        names.PURSUER_PREFIX)
+            try:
+                index = names.parse_indexed(self.get_namespace().strip('/').rsplit('/', 1)[-1],
+                                            names.PURSUER_PREFIX)
+            except ValueError:
+                raise ConfigurationError(
+                    f'namespace {self.get_namespace()!r} is not pursuer_<i>: run it with '
+                    '-r __ns:=/pursuer_<i> or set the parameter pursuer') from None
         if index >= len(sc.pursuers):
             raise ScenarioError(sc.source, 'pursuers', f'has no pursuer {index}')
         self.index = index
@@ -270,23 +268,7 @@ def _point(stamp: float, x: float, y: float) -> PointStamped:
 
 def main(args: Optional[list[str]] = None) -> int:
     """Run one pursuit node until Ctrl-C."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PursuitNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (ScenarioError, ValueError) as exc:
-        print(f'pursuit: error: {exc}', file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run(PursuitNode, 'pursuit', args)
 
 
 if __name__ == '__main__':

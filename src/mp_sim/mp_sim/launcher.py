@@ -59,6 +59,8 @@ def node_specs(scenario: Scenario, scenario_path: str, bag: Optional[Path],
     specs.append(NodeSpec('sim', 'sim', params={
         **common, 'real_time_factor': real_time_factor, 'lockstep': lockstep,
         'expected_controllers': n if lockstep else 0, 'lockstep_timeout': 5.0,
+        # It waits only as long as needed; a loaded machine can take long to start 9 nodes.
+        'start_timeout': 120.0,
         'wait_for_subscribers': bag is not None}))
     return specs
 

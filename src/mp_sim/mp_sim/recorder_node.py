@@ -12,13 +12,13 @@ import re
 import sys
 from typing import Optional
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from mp_msgs_py.nodes import float_range, run
 from mp_sim.bag import BagWriter, offered_qos
 
 
@@ -42,7 +42,7 @@ class RecorderNode(Node):
             read_only=True))
         self.declare_parameter('discovery_period', 0.2, ParameterDescriptor(
             description='Wall seconds between looks for new topics',
-            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=10.0)],
+            floating_point_range=float_range(0.01, 10.0),
             read_only=True))
         exclude = self.get_parameter('exclude').value
         self._exclude = re.compile(exclude) if exclude else None
@@ -101,24 +101,7 @@ class RecorderNode(Node):
 
 def main(args: Optional[list[str]] = None) -> int:
     """Record until Ctrl-C / SIGTERM, then close the bag."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = RecorderNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except FileExistsError as exc:
-        print(f'recorder: error: {exc}', file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run(RecorderNode, 'recorder', args, on_exit=RecorderNode.close)
 
 
 if __name__ == '__main__':

@@ -15,26 +15,19 @@ from typing import Optional
 from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
     ParameterDescriptor,
     SetParametersResult,
 )
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from visualization_msgs.msg import MarkerArray
 
 from mp_msgs_py import conversions as cv, names, qos
 from mp_msgs_py.markers import robots_markers, world_markers
-from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario, ScenarioError
+from mp_msgs_py.nodes import float_range, int_range, run
+from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario
 from mp_sim.world import StepEvents, World
-
-
-def _range(lo: float, hi: float) -> list[FloatingPointRange]:
-    return [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
 
 
 class SimNode(Node):
@@ -46,27 +39,27 @@ class SimNode(Node):
             description='Scenario file, or the name of a shipped scenario', read_only=True))
         self.declare_parameter('real_time_factor', 1.0, ParameterDescriptor(
             description='Simulated seconds per wall second; 0 runs as fast as possible',
-            floating_point_range=_range(0.0, 1000.0)))
+            floating_point_range=float_range(0.0, 1000.0)))
         self.declare_parameter('lockstep', False, ParameterDescriptor(
             description='Advance a step only after every controller answered the last one'))
         self.declare_parameter('lockstep_timeout', 2.0, ParameterDescriptor(
             description='Wall seconds to wait for controllers in lockstep before stepping',
-            floating_point_range=_range(0.001, 60.0)))
+            floating_point_range=float_range(0.001, 60.0)))
         self.declare_parameter('expected_controllers', 0, ParameterDescriptor(
             description='In lockstep, controllers (cmd_vel publishers) to wait for at start',
-            integer_range=[IntegerRange(from_value=0, to_value=1000, step=1)]))
+            integer_range=int_range(0, 1000)))
         self.declare_parameter('wait_for_subscribers', False, ParameterDescriptor(
             description='Hold the first step until every topic of the sim has a subscriber '
             '(a recorder), so that a bag misses nothing', read_only=True))
         self.declare_parameter('start_timeout', 10.0, ParameterDescriptor(
             description='Wall seconds to hold the first step for controllers and subscribers',
-            floating_point_range=_range(0.0, 600.0), read_only=True))
+            floating_point_range=float_range(0.0, 600.0), read_only=True))
         self.declare_parameter('cmd_timeout', 0.5, ParameterDescriptor(
             description='Sim seconds after which a cmd_vel that stopped arriving counts as zero',
-            floating_point_range=_range(0.0, 60.0)))
+            floating_point_range=float_range(0.0, 60.0)))
         self.declare_parameter('marker_rate', 5.0, ParameterDescriptor(
             description='Marker updates per simulated second (0 disables them)',
-            floating_point_range=_range(0.0, 100.0)))
+            floating_point_range=float_range(0.0, 100.0)))
         self.declare_parameter('exit_at_end', True, ParameterDescriptor(
             description='Stop the node when the scenario duration has been simulated',
             read_only=True))
@@ -277,24 +270,8 @@ class SimNode(Node):
 
 def main(args: Optional[list[str]] = None) -> int:
     """Run the ``sim`` node until the scenario ends (or Ctrl-C)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while rclpy.ok() and not (node.done and node.get_parameter('exit_at_end').value):
-            executor.spin_once(timeout_sec=0.1)
-    except ScenarioError as exc:
-        print(f'sim: error: {exc}', file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run(SimNode, 'sim', args,
+               done=lambda n: n.done and n.get_parameter('exit_at_end').value)
 
 
 if __name__ == '__main__':

@@ -16,25 +16,18 @@ from typing import Optional
 from geometry_msgs.msg import Point, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
     ParameterDescriptor,
 )
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import ColorRGBA, Int32MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
 from mp_msgs_py import conversions as cv, names, qos
-from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario, ScenarioError
+from mp_msgs_py.nodes import float_range, int_range, run
+from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario
 from mp_tracker.tracker import CONFIRMED, PARTIAL, TENTATIVE, Tracker, TrackerConfig
 
 FROM_SCENARIO = 0.0
-
-
-def _range(lo: float, hi: float) -> list[FloatingPointRange]:
-    return [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
 
 
 class TrackerNode(Node):
@@ -47,31 +40,31 @@ class TrackerNode(Node):
             description='Scenario file, or the name of a shipped scenario', read_only=True))
         self.declare_parameter('k_confirm', 0, d(
             description='Detection events to confirm a track; 0 takes the scenario value',
-            integer_range=[IntegerRange(from_value=0, to_value=100, step=1)], read_only=True))
+            integer_range=int_range(0, 100), read_only=True))
         self.declare_parameter('v_max', FROM_SCENARIO, d(
             description='Speed limit of targets for the kinematic gate (m/s); 0: scenario',
-            floating_point_range=_range(0.0, 100.0), read_only=True))
+            floating_point_range=float_range(0.0, 100.0), read_only=True))
         self.declare_parameter('sigma', FROM_SCENARIO, d(
             description='Measurement noise (m) when a detection has no covariance; 0: '
-            'scenario', floating_point_range=_range(0.0, 10.0), read_only=True))
+            'scenario', floating_point_range=float_range(0.0, 10.0), read_only=True))
         self.declare_parameter('gate', 13.8, d(
             description='Chi-square fit gate, 2 dof (13.8: 99.9 %)',
-            floating_point_range=_range(1.0, 100.0), read_only=True))
+            floating_point_range=float_range(1.0, 100.0), read_only=True))
         self.declare_parameter('event_gap', 1.0, d(
             description="A sensor's detections further apart (s) are separate events",
-            floating_point_range=_range(0.01, 60.0), read_only=True))
+            floating_point_range=float_range(0.01, 60.0), read_only=True))
         self.declare_parameter('min_detections', 5, d(
             description='Detections an event needs to count',
-            integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)], read_only=True))
+            integer_range=int_range(1, 1000), read_only=True))
         self.declare_parameter('tentative_timeout', 2.0, d(
             description='A track with fewer detections than min_detections dies after this '
-            'long without one (s)', floating_point_range=_range(0.01, 600.0), read_only=True))
+            'long without one (s)', floating_point_range=float_range(0.01, 600.0), read_only=True))
         self.declare_parameter('exit_margin', 1.0, d(
             description='A track is deleted this long (s) after its line left S',
-            floating_point_range=_range(0.0, 600.0), read_only=True))
+            floating_point_range=float_range(0.0, 600.0), read_only=True))
         self.declare_parameter('publish_rate', 10.0, d(
             description='Track updates per simulated second',
-            floating_point_range=_range(0.1, 1000.0), read_only=True))
+            floating_point_range=float_range(0.1, 1000.0), read_only=True))
 
         sc = load_scenario(self.get_parameter('scenario').value)
         p = self.get_parameter
@@ -161,23 +154,7 @@ class TrackerNode(Node):
 
 def main(args: Optional[list[str]] = None) -> int:
     """Run the tracker until Ctrl-C."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = TrackerNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except ScenarioError as exc:
-        print(f'tracker: error: {exc}', file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run(TrackerNode, 'tracker', args)
 
 
 if __name__ == '__main__':
