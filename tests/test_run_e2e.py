@@ -12,6 +12,7 @@ import time
 from conftest import BIN, subprocess_env
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+import numpy as np
 import pytest
 
 from mp_msgs_py.scenario import load_scenario
@@ -148,3 +149,20 @@ def test_output_folder_that_is_not_a_run_is_never_replaced(tmp_path):
                           text=True, timeout=60)
     assert proc.returncode == 2 and 'not a marco_polo run folder' in proc.stderr
     assert (keep / 'data.txt').read_text() == 'x'
+
+
+def test_bag_summary_exports_the_run_to_numpy(paper_run, tmp_path):
+    _, out = paper_run
+    npz = tmp_path / 'run.npz'
+    proc = subprocess.run([str(BIN / 'bag_summary'), str(out / 'bag'), '--npz', str(npz)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert 'messages:' in proc.stdout and '/pursuer_0/odom' in proc.stdout
+    arrays = np.load(npz)
+    sc = load_scenario('paper')
+    steps = round(sc.duration / sc.step)
+    for i in range(len(sc.pursuers)):
+        assert arrays[f'pursuer_{i}'].shape == (steps + 1, 6)
+    assert arrays['detections'].shape[1] == 4 and len(arrays['detections']) > 100
+    assert set(arrays.files) >= {'target_0', 'target_1', 'tracks', 'captures', 'exits'}
+    assert len(arrays['exits']) == 2

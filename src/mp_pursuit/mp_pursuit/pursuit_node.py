@@ -212,9 +212,9 @@ class PursuitNode(Node):
         return True
 
     def _avoid(self, s, v: float, w: float) -> tuple[float, float]:
-        """Steer to the clear heading nearest the wanted one; turn on the spot if none."""
+        """Steer to the clear heading nearest the wanted one; rotate on the spot if none."""
         wanted = s.theta + 0.5 * w * 4.0 * self._limits.dt
-        for offset in (0.5, -0.5, 1.0, -1.0, 1.5, -1.5, 2.2, -2.2):
+        for offset in (0.5, -0.5, 1.0, -1.0, 1.5, -1.5, 2.0, -2.0, 2.6, -2.6, math.pi):
             heading = wanted + offset
             if self._safe(s, v, 0.0, heading):
                 err = wrap(heading - s.theta)
@@ -222,7 +222,8 @@ class PursuitNode(Node):
                 forward = v * math.cos(err) if abs(err) < math.pi / 4 else 0.0
                 # The robot moves along its current heading while it turns: check that.
                 return (forward if self._safe(s, forward, turn) else 0.0), turn
-        return 0.0, w
+        # Boxed in: rotate (a rotation never moves the platform) until a heading clears.
+        return 0.0, math.copysign(self.spec.w_max, w if w else 1.0)
 
     def _pursue(self, now: float, s) -> tuple[float, float]:
         track = self._tracks.get(self._target)

@@ -20,6 +20,7 @@ def export_npz(bag: Path, path: Path) -> None:
     arrays = {f'pursuer_{i}': a for i, a in run.pursuers.items()}
     arrays.update({f'target_{i}': a for i, a in run.targets.items()})
     arrays['detections'] = run.detections
+    arrays['tracks'] = run.tracks
     arrays['captures'] = np.array([(c.stamp, c.target_id, c.pursuer, c.x, c.y)
                                    for c in run.captures]).reshape(-1, 5)
     arrays['exits'] = np.array([(e.stamp, e.target_id, e.x, e.y)
@@ -35,7 +36,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument('--npz', type=Path, default=None,
                         help='also write the run as numpy arrays to this .npz file: '
                         'pursuer_<i> (t, x, y, theta, v, w), target_<j> (t, x, y, vx, vy), '
-                        'detections (t, sensor, x, y), captures, exits, collisions')
+                        'detections (t, sensor, x, y), tracks (t, id, x, y, vx, vy, '
+                        'confirmed), captures, exits, collisions')
     args = parser.parse_args(argv)
     try:
         topics, start, end = summarize(args.bag)

@@ -29,6 +29,8 @@ class RunData:
     """``(t, pursuer, x, y)`` each."""
     confirmed: dict = field(default_factory=dict)
     """Per confirmed track, its first confirmed estimate ``(t, x, y)``."""
+    tracks: np.ndarray = field(default_factory=lambda: np.empty((0, 7)))
+    """Every published track estimate: rows ``(t, track_id, x, y, vx, vy, confirmed)``."""
     modes: list = field(default_factory=list)
     """``(t, pursuer, mode)``: every mode change the planner published."""
     end_time: float = 0.0
@@ -43,7 +45,7 @@ def load_run(bag: Path) -> RunData:
     run = RunData()
     pursuers: dict[int, list] = {}
     targets: dict[int, list] = {}
-    dets = []
+    dets, tracks = [], []
     for topic, stamp, msg in messages(Path(bag)):
         leaf = topic.rsplit('/', 1)[-1]
         if topic.startswith(f'/{names.PURSUER_PREFIX}'):
@@ -68,13 +70,19 @@ def load_run(bag: Path) -> RunData:
             run.exits.append(cv.target_from_msg(msg))
         elif topic == names.CLOCK:
             run.end_time = max(run.end_time, cv.time_from_msg(msg.clock))
-        elif topic == f'/{names.TRACKS_CONFIRMED}':
+        elif topic in (f'/{names.TRACKS_CONFIRMED}', f'/{names.TRACKS_PARTIAL}'):
             track = cv.track_from_msg(msg)
-            run.confirmed.setdefault(track.track_id, (track.stamp, track.x, track.y))
+            confirmed = topic == f'/{names.TRACKS_CONFIRMED}'
+            tracks.append((track.stamp, track.track_id, track.x, track.y, track.vx, track.vy,
+                           float(confirmed)))
+            if confirmed:
+                run.confirmed.setdefault(track.track_id, (track.stamp, track.x, track.y))
     run.pursuers = {i: np.array(v) for i, v in sorted(pursuers.items())}
     run.targets = {i: np.array(v) for i, v in sorted(targets.items())}
     if dets:
         run.detections = np.array(sorted(dets))
+    if tracks:
+        run.tracks = np.array(sorted(tracks))
     return run
 
 
