@@ -30,7 +30,6 @@ WORLD_MARKERS = 'markers/world'
 SIM_MARKERS = 'markers/sim'
 TRACK_MARKERS = 'markers/tracks'
 PLAN_MARKERS = 'markers/plans'
-LOCKSTEP_STATS = 'sim/lockstep'
 
 MAP_FRAME = 'map'
 PURSUER_PREFIX = 'pursuer_'
