@@ -53,8 +53,11 @@ def test_default_run_completes(paper_run):
     proc, out = paper_run
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert 'run completed' in proc.stdout
-    for name in ('summary.txt', 'summary.json', 'run.png', 'logs/sim.log', 'logs/recorder.log'):
+    for name in ('summary.txt', 'summary.json', 'run.png', 'run.gif', 'logs/sim.log',
+                 'logs/recorder.log'):
         assert (out / name).is_file(), name
+    from PIL import Image
+    assert Image.open(out / 'run.gif').n_frames == 121  # one per simulated second, 0..120
     assert '[sim' in proc.stdout and '[recorder' in proc.stdout  # prefixed node output
 
 

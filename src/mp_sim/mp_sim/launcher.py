@@ -211,6 +211,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help='let the sim run free instead of waiting for the controllers')
     parser.add_argument('--no-record', dest='record', action='store_false',
                         help='do not record a bag (no summary or figure either)')
+    parser.add_argument('--no-animation', dest='animation', action='store_false',
+                        help='do not write run.gif (it takes about 15 s)')
     parser.add_argument('--sim-only', action='store_true',
                         help='run the simulator (and recorder) alone: the robots stand still')
     parser.add_argument('--time-limit', type=float, default=None,
@@ -242,7 +244,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     status = run(specs, output, time_limit=args.time_limit)
     if status == 0 and bag is not None:
         from mp_sim.report import write_report
-        report = write_report(scenario, bag, output)
+        report = write_report(scenario, bag, output, args.animation)
         print(report.text)
     print(f'marco_polo: {"run completed" if status == 0 else "run failed"} (exit {status})')
     return status

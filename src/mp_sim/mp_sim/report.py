@@ -1,4 +1,4 @@
-"""The end-of-run report: a summary of what happened and a figure like the paper's Fig. 4/5."""
+"""The end-of-run report: a summary, a figure like the paper's Fig. 4/5, an animation."""
 
 from dataclasses import dataclass
 import json
@@ -6,6 +6,8 @@ import math
 from pathlib import Path
 
 import matplotlib
+from matplotlib.animation import FuncAnimation, PillowWriter
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon as PolygonPatch
 import numpy as np
@@ -133,8 +135,55 @@ def draw_run(scenario: Scenario, run: RunData, path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
-def write_report(scenario: Scenario, bag: Path, output: Path) -> Report:
-    """Read the bag, write ``summary.json``, ``summary.txt`` and ``run.png`` into ``output``."""
+def animate_run(scenario: Scenario, run: RunData, path: Path, frame_step: float = 1.0,
+                fps: int = 10) -> int:
+    """Write the run as a GIF, one frame per ``frame_step`` sim seconds; return the frames."""
+    fig = Figure(figsize=(5, 5), dpi=70)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    ax.add_patch(PolygonPatch(scenario.boundary, closed=True, fill=False, lw=2, color='k'))
+    for obs in scenario.obstacles:
+        ax.add_patch(PolygonPatch(obs, closed=True, color='0.3'))
+    xs, ys = zip(*scenario.boundary)
+    ax.set_xlim(min(xs) - 0.3, max(xs) + 0.3)
+    ax.set_ylim(min(ys) - 0.3, max(ys) + 0.3)
+    ax.set_aspect('equal')
+    colours = matplotlib.colormaps['tab10'](np.arange(len(scenario.pursuers)) % 10)
+    discs = [ax.add_patch(Circle((p.x, p.y), p.sensor_radius, color=c, alpha=0.2))
+             for p, c in zip(scenario.pursuers, colours)]
+    trails = [ax.plot([], [], '-', color=c, lw=1.2)[0] for c in colours]
+    dots = ax.plot([], [], 's', color='k', ms=4)[0]
+    targets = ax.plot([], [], 'o', color='r', ms=5)[0]
+    caught = ax.plot([c.x for c in run.captures], [c.y for c in run.captures], 'x', color='k',
+                     ms=9, mew=2, visible=False)[0]
+    title = ax.set_title('')
+    times = np.arange(0.0, run.end_time + 1e-9, frame_step)
+
+    def frame(t: float):
+        pts = []
+        for i, path in run.pursuers.items():
+            upto = path[path[:, 0] <= t + 1e-9]
+            if len(upto):
+                discs[i].center = tuple(upto[-1, 1:3])
+                trails[i].set_data(upto[:, 1], upto[:, 2])
+                pts.append(upto[-1, 1:3])
+        if pts:
+            dots.set_data(*np.array(pts).T)
+        now = [tr[np.argmin(abs(tr[:, 0] - t)), 1:3] for tr in run.targets.values()
+               if tr[0, 0] <= t <= tr[-1, 0]]
+        targets.set_data(*(np.array(now).T if now else ([], [])))
+        caught.set_visible(any(c.stamp <= t for c in run.captures))
+        title.set_text(f'{scenario.name}: t = {t:5.1f} s')
+        return [*discs, *trails, dots, targets, caught, title]
+
+    anim = FuncAnimation(fig, frame, frames=times, blit=False)
+    anim.save(path, writer=PillowWriter(fps=fps))
+    return len(times)
+
+
+def write_report(scenario: Scenario, bag: Path, output: Path,
+                 animation: bool = True) -> Report:
+    """Read the bag; write ``summary.json``, ``summary.txt``, ``run.png`` (and ``run.gif``)."""
     run = load_run(bag)
     summary = summarize_run(scenario, run)
     text = summary_text(summary)
@@ -142,4 +191,6 @@ def write_report(scenario: Scenario, bag: Path, output: Path) -> Report:
     (output / 'summary.txt').write_text(text + '\n')
     figure = output / 'run.png'
     draw_run(scenario, run, figure)
+    if animation:
+        animate_run(scenario, run, output / 'run.gif')
     return Report(text, summary, figure)
