@@ -106,6 +106,7 @@ class PursuitNode(Node):
         self._target = names.NO_TARGET
         self._tracks: dict[int, TrackEstimate] = {}
         self._stopped_reason = ''
+        self._goal: Optional[tuple[float, float]] = None  # where the robot wants to go now
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
 
         self._cmd_pub = self.create_publisher(Twist, names.CMD_VEL, qos.COMMAND)
@@ -184,12 +185,14 @@ class PursuitNode(Node):
         if now - stamp > self.get_parameter('odom_timeout').value:
             self._stop(f'odometry {now - stamp:.2f} s old')
             return
+        self._goal = None
         if self._target != names.NO_TARGET:
             v, w = self._pursue(now, s)
         elif self._plan and now - self._plan_stamp <= self.get_parameter('plan_timeout').value:
             v, w, reached = follow_waypoints(s.x, s.y, s.theta, self._plan, self._limits,
                                              self.get_parameter('waypoint_tolerance').value)
             self._plan = self._plan[reached:]
+            self._goal = self._plan[0] if self._plan else None
         else:
             v, w = 0.0, 0.0
         if v > 0.0 and not self._safe(s, v, w):
@@ -212,9 +215,15 @@ class PursuitNode(Node):
         return True
 
     def _avoid(self, s, v: float, w: float) -> tuple[float, float]:
-        """Steer to the clear heading nearest the wanted one; rotate on the spot if none."""
-        wanted = s.theta + 0.5 * w * 4.0 * self._limits.dt
-        for offset in (0.5, -0.5, 1.0, -1.0, 1.5, -1.5, 2.0, -2.0, 2.6, -2.6, math.pi):
+        """Steer to the clear heading nearest the goal's direction; rotate if none is clear.
+
+        The candidates are measured from the goal's direction in the map frame (not from the
+        robot's heading), so the choice stays the same while the robot turns towards it.
+        """
+        wanted = math.atan2(self._goal[1] - s.y, self._goal[0] - s.x) if self._goal \
+            else s.theta + 0.5 * w * 4.0 * self._limits.dt
+        v = max(v, 0.5 * self.spec.v_max)  # probe far enough to judge a heading
+        for offset in (0.0, 0.5, -0.5, 1.0, -1.0, 1.5, -1.5, 2.0, -2.0, 2.6, -2.6, math.pi):
             heading = wanted + offset
             if self._safe(s, v, 0.0, heading):
                 err = wrap(heading - s.theta)
@@ -231,6 +240,7 @@ class PursuitNode(Node):
             self._stop(f'no fresh estimate of track {self._target}')
             return 0.0, 0.0
         x, y = track.at(now)
+        self._goal = (x, y)
         est = TargetEstimate(x, y, track.vx, track.vy)
         horizon = exit_time(self._boundary, x, y, track.vx, track.vy) if \
             self._workspace.covers(Point(x, y)) else 0.0
