@@ -91,13 +91,22 @@ def summary_text(s: dict) -> str:
     return '\n'.join(lines)
 
 
+def _draw_workspace(ax, scenario: Scenario) -> None:
+    """Draw S and its obstacles, with equal axes just around S."""
+    ax.add_patch(PolygonPatch(scenario.boundary, closed=True, fill=False, lw=2, color='k'))
+    for obs in scenario.obstacles:
+        ax.add_patch(PolygonPatch(obs, closed=True, color='0.3'))
+    xs, ys = zip(*scenario.boundary)
+    ax.set_xlim(min(xs) - 0.3, max(xs) + 0.3)
+    ax.set_ylim(min(ys) - 0.3, max(ys) + 0.3)
+    ax.set_aspect('equal')
+
+
 def draw_run(scenario: Scenario, run: RunData, path: Path) -> None:
     """Draw the run: workspace, obstacles, sensor discs, target tracks, pursuer paths."""
     fig = Figure(figsize=(7, 7))
     ax = fig.subplots()
-    ax.add_patch(PolygonPatch(scenario.boundary, closed=True, fill=False, lw=2, color='k'))
-    for obs in scenario.obstacles:
-        ax.add_patch(PolygonPatch(obs, closed=True, color='0.3'))
+    _draw_workspace(ax, scenario)
     colours = matplotlib.colormaps['tab10'](np.arange(len(scenario.pursuers)) % 10)
     for i, spec in enumerate(scenario.pursuers):
         path_i = run.pursuers.get(i)
@@ -124,10 +133,6 @@ def draw_run(scenario: Scenario, run: RunData, path: Path) -> None:
         ax.plot(cap.x, cap.y, 'x', color='k', ms=10, mew=2)
     for _, _, x, y in run.collisions:
         ax.plot(x, y, '*', color='m', ms=12)
-    xs, ys = zip(*scenario.boundary)
-    ax.set_xlim(min(xs) - 0.3, max(xs) + 0.3)
-    ax.set_ylim(min(ys) - 0.3, max(ys) + 0.3)
-    ax.set_aspect('equal')
     ax.set_xlabel('x [m]')
     ax.set_ylabel('y [m]')
     ax.set_title(f'{scenario.name}: {run.end_time:.0f} s')
@@ -141,13 +146,7 @@ def animate_run(scenario: Scenario, run: RunData, path: Path, frame_step: float 
     fig = Figure(figsize=(5, 5), dpi=70)
     FigureCanvasAgg(fig)
     ax = fig.subplots()
-    ax.add_patch(PolygonPatch(scenario.boundary, closed=True, fill=False, lw=2, color='k'))
-    for obs in scenario.obstacles:
-        ax.add_patch(PolygonPatch(obs, closed=True, color='0.3'))
-    xs, ys = zip(*scenario.boundary)
-    ax.set_xlim(min(xs) - 0.3, max(xs) + 0.3)
-    ax.set_ylim(min(ys) - 0.3, max(ys) + 0.3)
-    ax.set_aspect('equal')
+    _draw_workspace(ax, scenario)
     colours = matplotlib.colormaps['tab10'](np.arange(len(scenario.pursuers)) % 10)
     discs = [ax.add_patch(Circle((p.x, p.y), p.sensor_radius, color=c, alpha=0.2))
              for p, c in zip(scenario.pursuers, colours)]
