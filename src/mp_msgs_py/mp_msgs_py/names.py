@@ -31,6 +31,13 @@ SIM_MARKERS = 'markers/sim'
 TRACK_MARKERS = 'markers/tracks'
 PLAN_MARKERS = 'markers/plans'
 
+# Lockstep (std_msgs/Header, stamp = the step's sim time): each stage says it has finished a
+# step, after everything it published for it. The chain is sim -> tracker -> planner ->
+# pursuit, whose cmd_vel answers close the loop.
+SIM_STEP_DONE = 'sim/step_done'
+TRACKER_STEP_DONE = 'tracker/step_done'
+PLANNER_STEP_DONE = 'planner/step_done'
+
 MAP_FRAME = 'map'
 PURSUER_PREFIX = 'pursuer_'
 TARGET_PREFIX = 'target_'

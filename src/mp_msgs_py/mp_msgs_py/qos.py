@@ -46,3 +46,11 @@ CLOCK = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 """``/clock``: rclpy's time source subscribes best effort, depth 1; this matches it."""
+
+LOCKSTEP = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+"""``*/step_done``: every step's notice must arrive, in order; none replayed to a late joiner."""

@@ -50,15 +50,16 @@ def node_specs(scenario: Scenario, scenario_path: str, bag: Optional[Path],
                               params={'output': str(bag), 'use_sim_time': True}))
     n = 0 if sim_only else len(scenario.pursuers)
     if not sim_only:
-        specs.append(NodeSpec('tracker', 'tracker', params=timed))
-        specs.append(NodeSpec('planner', 'planner', params=timed))
+        specs.append(NodeSpec('tracker', 'tracker', params={**timed, 'lockstep': lockstep}))
+        specs.append(NodeSpec('planner', 'planner', params={**timed, 'lockstep': lockstep}))
     for i in range(n):
         specs.append(NodeSpec(f'pursuit_{i}', 'pursuit', namespace=f'pursuer_{i}', params={
-            **timed, 'answer_odometry': lockstep}))
+            **timed, 'answer_odometry': lockstep, 'wait_for_planner': lockstep}))
     # The sim last: it holds its first step until the others (and the recorder) listen.
     specs.append(NodeSpec('sim', 'sim', params={
         **common, 'real_time_factor': real_time_factor, 'lockstep': lockstep,
         'expected_controllers': n if lockstep else 0, 'lockstep_timeout': 5.0,
+        'wait_for_stages': lockstep and not sim_only,
         # It waits only as long as needed; a loaded machine can take long to start 9 nodes.
         'start_timeout': 120.0,
         'wait_for_subscribers': bag is not None}))

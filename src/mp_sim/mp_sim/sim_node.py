@@ -21,13 +21,18 @@ from rcl_interfaces.msg import (
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from mp_msgs_py import conversions as cv, names, qos
+from mp_msgs_py.lockstep import step_done
 from mp_msgs_py.markers import robots_markers, world_markers
 from mp_msgs_py.nodes import float_range, int_range, run
 from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario
 from mp_sim.world import StepEvents, World
+
+STAGE_SETTLE = 1.0
+"""Wall seconds between seeing every lockstep stage and the first step."""
 
 
 class SimNode(Node):
@@ -48,6 +53,9 @@ class SimNode(Node):
         self.declare_parameter('expected_controllers', 0, ParameterDescriptor(
             description='In lockstep, controllers (cmd_vel publishers) to wait for at start',
             integer_range=int_range(0, 1000)))
+        self.declare_parameter('wait_for_stages', False, ParameterDescriptor(
+            description='Hold the first step until the lockstep stages after the sim (the '
+            'tracker/step_done and planner/step_done publishers) are there', read_only=True))
         self.declare_parameter('wait_for_subscribers', False, ParameterDescriptor(
             description='Hold the first step until every topic of the sim has a subscriber '
             '(a recorder), so that a bag misses nothing', read_only=True))
@@ -99,6 +107,12 @@ class SimNode(Node):
                                                 qos.LATCHED_STATE)
         self._marker_pub = self.create_publisher(MarkerArray, names.SIM_MARKERS,
                                                  qos.SENSOR_STREAM)
+        self._done_pub = self.create_publisher(Header, names.SIM_STEP_DONE, qos.LOCKSTEP)
+        # Only to see, before the start, that the later stages of the chain are matched.
+        self._stage_probes = [self.create_subscription(Header, topic, lambda _: None,
+                                                       qos.LOCKSTEP)
+                              for topic in (names.TRACKER_STEP_DONE, names.PLANNER_STEP_DONE)]
+        self._stages_seen: Optional[float] = None
         self._cmd_subs = [self.create_subscription(
             Twist, names.pursuer_topic(i, names.CMD_VEL), partial(self._on_cmd_vel, i),
             qos.COMMAND) for i in range(n)]
@@ -172,6 +186,16 @@ class SimNode(Node):
         expected = self.get_parameter('expected_controllers').value
         if len(self._controllers()) < expected:
             missing.append(f'{expected - len(self._controllers())} of {expected} controllers')
+        if self.get_parameter('wait_for_stages').value:
+            absent = [p.topic_name for p in self._stage_probes if p.get_publisher_count() == 0]
+            if absent or self._done_pub.get_subscription_count() == 0:
+                self._stages_seen = None
+                missing.append(f'lockstep stages ({", ".join(absent) or names.SIM_STEP_DONE})')
+            elif self._stages_seen is None:
+                self._stages_seen = now
+            if self._stages_seen is not None and now - self._stages_seen < STAGE_SETTLE:
+                # The sim sees the stages; give the stages as long to see each other.
+                missing.append('lockstep stages to settle')
         if self.get_parameter('wait_for_subscribers').value:
             idle = [p.topic_name for p in self._all_pubs if p.get_subscription_count() == 0]
             if idle:
@@ -258,6 +282,8 @@ class SimNode(Node):
             self._marker_pub.publish(robots_markers(
                 t, states, [p.sensor_radius for p in sc.pursuers],
                 [p.platform_side for p in sc.pursuers], targets, lifetime=2.0 / rate))
+        # Last: everything of this step has been published (the lockstep chain starts here).
+        self._done_pub.publish(step_done(t))
 
     def _finish(self) -> None:
         w = self.world

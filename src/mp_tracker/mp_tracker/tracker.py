@@ -43,6 +43,12 @@ class TrackerConfig:
     tentative_timeout: float = 2.0
     exit_margin: float = 1.0
 
+    @classmethod
+    def for_scenario(cls, scenario, **overrides) -> 'TrackerConfig':
+        """Return the configuration for a scenario: its k, target speed limit and noise."""
+        return cls(**{'k_confirm': scenario.k_confirm, 'v_max': scenario.targets.v_max,
+                      'sigma': max(scenario.sensing.noise_sigma, 1e-3), **overrides})
+
 
 class Tracker:
     """Keeps the tracks of one run; feed it detections in any order with :meth:`process`."""

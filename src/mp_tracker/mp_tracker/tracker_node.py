@@ -23,6 +23,8 @@ from std_msgs.msg import ColorRGBA, Int32MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
 from mp_msgs_py import conversions as cv, names, qos
+from mp_msgs_py.cadence import Cadence
+from mp_msgs_py.lockstep import counted_by, StepGate
 from mp_msgs_py.nodes import float_range, int_range, run
 from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario
 from mp_tracker.tracker import CONFIRMED, PARTIAL, TENTATIVE, Tracker, TrackerConfig
@@ -65,17 +67,18 @@ class TrackerNode(Node):
         self.declare_parameter('publish_rate', 10.0, d(
             description='Track updates per simulated second',
             floating_point_range=float_range(0.1, 1000.0), read_only=True))
+        self.declare_parameter('lockstep', False, d(
+            description='Update on the steps the sim finished (sim/step_done), then say so '
+            '(tracker/step_done), instead of on a timer', read_only=True))
 
         sc = load_scenario(self.get_parameter('scenario').value)
         p = self.get_parameter
-        config = TrackerConfig(
-            k_confirm=p('k_confirm').value or sc.k_confirm,
-            v_max=p('v_max').value or sc.targets.v_max,
-            sigma=p('sigma').value or max(sc.sensing.noise_sigma, 1e-3),
-            gate=p('gate').value, event_gap=p('event_gap').value,
-            min_detections=p('min_detections').value,
-            tentative_timeout=p('tentative_timeout').value,
-            exit_margin=p('exit_margin').value)
+        overrides = {name: p(name).value for name in (
+            'gate', 'event_gap', 'min_detections', 'tentative_timeout', 'exit_margin')}
+        # 0, these parameters' default, keeps the scenario's value.
+        overrides.update({name: p(name).value for name in ('k_confirm', 'v_max', 'sigma')
+                          if p(name).value})
+        config = TrackerConfig.for_scenario(sc, **overrides)
         self.tracker = Tracker(config, sc.boundary)
         self._pending = []
         self._announced: dict[int, str] = {}
@@ -87,19 +90,32 @@ class TrackerNode(Node):
                                                  qos.SENSOR_STREAM)
         self._events_pub = self.create_publisher(Int32MultiArray, names.TRACK_EVENTS,
                                                  qos.SENSOR_STREAM)
+        self.gate = None
+        if p('lockstep').value:
+            self.gate = StepGate(self, names.SIM_STEP_DONE, names.TRACKER_STEP_DONE,
+                                 self._on_step)
+            self._cadence = Cadence(1.0 / p('publish_rate').value)
+        counted = counted_by(self.gate)
         for i in range(len(sc.pursuers)):
             self.create_subscription(
                 PoseWithCovarianceStamped, names.pursuer_topic(i, names.DETECTIONS),
-                partial(self._on_detection, i), qos.SENSOR_STREAM)
-        self.create_timer(1.0 / p('publish_rate').value, self._on_timer)
+                counted(partial(self._on_detection, i)), qos.SENSOR_STREAM)
+        if self.gate is None:
+            self.create_timer(1.0 / p('publish_rate').value, self._on_timer)
         self.get_logger().info(f'{len(sc.pursuers)} sensors, k = {config.k_confirm}, '
                                f'v_max {config.v_max:g} m/s, sigma {config.sigma:g} m')
 
     def _on_detection(self, sensor: int, msg: PoseWithCovarianceStamped) -> None:
         self._pending.append(cv.detection_from_msg(msg, sensor))
 
+    def _on_step(self, t: float) -> None:
+        if self._cadence.due(t):
+            self._update(t)
+
     def _on_timer(self) -> None:
-        now = self.get_clock().now().nanoseconds * 1e-9
+        self._update(self.get_clock().now().nanoseconds * 1e-9)
+
+    def _update(self, now: float) -> None:
         ready = [d for d in self._pending if d.stamp <= now + 1e-9]
         self._pending = [d for d in self._pending if d.stamp > now + 1e-9]
         self.tracker.process(ready)

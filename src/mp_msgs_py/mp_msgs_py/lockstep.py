@@ -1,0 +1,73 @@
+"""Lockstep stages: a node runs its part of a step once the stage before it has finished it.
+
+The sim publishes a step's state and then :data:`names.SIM_STEP_DONE`; the tracker, the
+planner and the pursuits each wait for the notice of the stage before them, then for every
+message published before that notice to be taken, run their step and say so. rclpy's
+executor takes one message per subscription per wait and handles guard conditions after
+subscriptions, so a wait in which the gate's guard fires and no counted message was taken
+means that the queues are empty: only then does the step run. The outcome is then the
+same whatever the processes' timing, which is what makes runs reproducible.
+"""
+
+from collections import deque
+from typing import Any, Callable, Optional
+
+from rclpy.node import Node
+from std_msgs.msg import Header
+
+from mp_msgs_py import conversions as cv, qos
+
+
+class StepGate:
+    """Calls ``on_step(t)`` for each step ``t`` its upstream finished, in order."""
+
+    def __init__(self, node: Node, upstream: str, done: Optional[str],
+                 on_step: Callable[[float], None]):
+        self._on_step = on_step
+        self._steps: deque[float] = deque()
+        self._taken = 0
+        self._mark = 0
+        self.steps_run = 0
+        self._done_pub = node.create_publisher(Header, done, qos.LOCKSTEP) if done else None
+        node.create_subscription(Header, upstream, self._on_upstream, qos.LOCKSTEP)
+        self._guard = node.create_guard_condition(self._on_guard)
+
+    def counted(self, callback: Callable[[Any], None]) -> Callable[[Any], None]:
+        """Wrap a subscription callback whose messages a step must have taken before it runs."""
+        def take(msg: Any) -> None:
+            self._taken += 1
+            callback(msg)
+        return take
+
+    def _on_upstream(self, msg: Header) -> None:
+        self._taken += 1
+        self._steps.append(cv.time_from_msg(msg.stamp))
+        self._arm()
+
+    def _arm(self) -> None:
+        self._mark = self._taken
+        self._guard.trigger()
+
+    def _on_guard(self) -> None:
+        if not self._steps:
+            return
+        if self._taken != self._mark:
+            self._arm()  # messages were still coming in: look again after one more wait
+            return
+        t = self._steps.popleft()
+        self._on_step(t)
+        self.steps_run += 1
+        if self._done_pub is not None:
+            self._done_pub.publish(step_done(t))
+        if self._steps:
+            self._arm()
+
+
+def counted_by(gate: Optional[StepGate]) -> Callable[[Callable], Callable]:
+    """Return ``gate.counted``, or no wrapping at all when the node runs free (no gate)."""
+    return gate.counted if gate is not None else (lambda callback: callback)
+
+
+def step_done(t: float) -> Header:
+    """Return the notice that step ``t`` is finished."""
+    return Header(stamp=cv.time_to_msg(t))

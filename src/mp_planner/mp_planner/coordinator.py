@@ -1,0 +1,170 @@
+"""The upper-level controller's state over a run: who pursues, observes or detects.
+
+ROS-free: the planner node (and the in-process runner) feed it poses, tracks, event counts
+and captures as they come, and ask it to :meth:`Coordinator.replan` at a time; the rules
+themselves are in :mod:`mp_planner.assignment`. A replan is due at a fixed rate and at
+once on an event that changes what pursuers should do: a newly confirmed track, a capture,
+a track gaining an event.
+"""
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from mp_msgs_py import names
+from mp_msgs_py.cadence import Cadence
+from mp_msgs_py.domain import TrackEstimate, UnicycleState
+from mp_msgs_py.scenario import Scenario
+from mp_planner.assignment import (
+    hypothesis_of,
+    pick_pursuer,
+    plan_free_pursuers,
+    PursuerInfo,
+    seen_by,
+)
+from mp_planner.channel import Weights
+from mp_planner.cspace import free_space
+
+
+@dataclass
+class Decision:
+    """One replan's outcome."""
+
+    t: float
+    plans: dict[int, list] = field(default_factory=dict)
+    """Waypoints of every pursuer that does not pursue (possibly empty: stay)."""
+    modes: dict[int, str] = field(default_factory=dict)
+    targets: dict[int, int] = field(default_factory=dict)
+    """Every pursuer's target track, :data:`names.NO_TARGET` for none."""
+    hypotheses: int = 0
+    notes: list[str] = field(default_factory=list)
+    """What changed, in words, for the log."""
+
+
+class Coordinator:
+    """Keeps the assignments and observers of a run and decides at each replan."""
+
+    def __init__(self, scenario: Scenario, replan_rate: float = 1.0,
+                 hypothesis_events: int = 2, track_timeout: float = 1.5):
+        self.scenario = scenario
+        self.hypothesis_events = hypothesis_events
+        self.track_timeout = track_timeout
+        self._cadence = Cadence(1.0 / replan_rate)
+        self._weights = Weights(scenario.w1, scenario.w2, scenario.w3)
+        rho = max(p.platform_radius for p in scenario.pursuers)
+        self._free = free_space(scenario.boundary, scenario.obstacles, rho)
+        self.poses: dict[int, UnicycleState] = {}
+        self.partial: dict[int, TrackEstimate] = {}
+        self.confirmed: dict[int, TrackEstimate] = {}
+        self.events: dict[int, int] = {}
+        self.assigned: dict[int, int] = {}  # pursuer -> track it pursues
+        self._observing: dict[int, tuple[int, int]] = {}  # pursuer -> (track, events then)
+        self.captured: set[int] = set()
+        self.modes = dict.fromkeys(range(len(scenario.pursuers)), 'detect')
+        self.targets = dict.fromkeys(range(len(scenario.pursuers)), names.NO_TARGET)
+        self._dirty = False
+        self.replans = 0
+
+    def set_pose(self, index: int, state: UnicycleState) -> None:
+        """Record pursuer ``index``'s latest state."""
+        self.poses[index] = state
+
+    def set_track(self, track: TrackEstimate, confirmed: bool) -> None:
+        """Record a track estimate; a track newly confirmed makes a replan due."""
+        if confirmed:
+            if track.track_id not in self.confirmed:
+                self._dirty = True
+            self.partial.pop(track.track_id, None)
+            self.confirmed[track.track_id] = track
+        else:
+            self.partial[track.track_id] = track
+
+    def set_events(self, events: dict[int, int]) -> None:
+        """Record the tracks' event counts; a track gaining an event makes a replan due."""
+        if any(n > self.events.get(tid, 0) for tid, n in events.items()):
+            self._dirty = True
+        self.events = dict(events)
+
+    def capture(self, index: int) -> int | None:
+        """Record that pursuer ``index`` captured a target; return the track it pursued."""
+        track = self.assigned.pop(index, None)
+        if track is not None:
+            self.captured.add(track)
+        self._dirty = True
+        return track
+
+    def due(self, t: float) -> bool:
+        """Return whether a replan is due at ``t`` (the rate, or an event since the last)."""
+        if len(self.poses) < len(self.scenario.pursuers):
+            return False
+        on_rate = self._cadence.due(t)
+        return on_rate or self._dirty
+
+    def replan(self, t: float) -> Decision:
+        """Decide every pursuer's mode, target and plan at time ``t``."""
+        self._dirty = False
+        out = Decision(t)
+        sc = self.scenario
+        for store in (self.partial, self.confirmed):
+            for tid in [tid for tid, tr in store.items() if t - tr.stamp > self.track_timeout]:
+                del store[tid]
+        for i, tid in list(self.assigned.items()):
+            if tid not in self.confirmed:
+                del self.assigned[i]
+                out.notes.append(f'pursuer_{i}: track_{tid} lost or left S: back to detection')
+        info = {i: PursuerInfo(s.x, s.y, s.theta, p.sensor_radius, p.v_max, p.w_max)
+                for i, (s, p) in enumerate(zip([self.poses[i] for i in range(len(sc.pursuers))],
+                                               sc.pursuers))}
+        taken = set(self.assigned.values()) | self.captured
+        for tid, track in sorted(self.confirmed.items()):
+            if tid in taken:
+                continue
+            free = {i: p for i, p in info.items() if i not in self.assigned}
+            pick = pick_pursuer(_at(track, t), free, sc.boundary)
+            if pick is not None:
+                self.assigned[pick[0]] = tid
+                out.notes.append(f'track_{tid} confirmed: pursuer_{pick[0]} pursues it '
+                                 f'(predicted interception in {pick[1]:.1f} s)')
+        hyps, current = [], []
+        for tid, track in sorted(self.partial.items()):
+            if self.events.get(tid, 0) >= self.hypothesis_events:
+                hyp = hypothesis_of(_at(track, t), sc.boundary)
+                if hyp is not None:
+                    hyps.append(hyp)
+                    current.append(_at(track, t))
+        free = {i: p for i, p in info.items() if i not in self.assigned}
+        # An observer stays committed until its track gains an event, or is confirmed or lost.
+        live = {h.track_id for h in hyps}
+        self._observing = {i: (tid, n) for i, (tid, n) in self._observing.items()
+                           if i in free and tid in live and self.events.get(tid, 0) == n}
+        plans = plan_free_pursuers(
+            sc.boundary, self._free, free, list(info.values()), hyps, sc.k_coverage,
+            self._weights, seen_by(free, current),
+            {i: tid for i, (tid, _) in self._observing.items()}) if free else {}
+        for i, plan in plans.items():
+            if plan.channel.credited and i not in self._observing:
+                tid = min(plan.channel.credited)
+                self._observing[i] = (tid, self.events.get(tid, 0))
+            elif not plan.channel.credited:
+                self._observing.pop(i, None)
+        for i in info:
+            if i in self.assigned:
+                mode, target = 'pursue', self.assigned[i]
+            else:
+                plan = plans.get(i)
+                out.plans[i] = list(plan.waypoints) if plan is not None else []
+                mode = 'observe' if plan is not None and plan.channel.credited else 'detect'
+                target = names.NO_TARGET
+            if self.modes[i] != mode:
+                out.notes.append(f'pursuer_{i}: {mode}'
+                                 f'{f" track_{target}" if target >= 0 else ""}')
+            self.modes[i], self.targets[i] = mode, target
+        out.modes, out.targets = dict(self.modes), dict(self.targets)
+        out.hypotheses = len(hyps)
+        self.replans += 1
+        return out
+
+
+def _at(track: TrackEstimate, t: float) -> TrackEstimate:
+    """Return the track estimate moved to time ``t`` (its line, covariance as published)."""
+    x, y = track.at(t)
+    return dataclasses.replace(track, stamp=t, x=x, y=y)

@@ -1,0 +1,183 @@
+"""One pursuer's lower-level controller: from its plan, target and the tracks to a command.
+
+ROS-free: the pursuit node (and the in-process runner) feed it what arrives (plan, target,
+track estimates, the other robots' poses) and ask for a :meth:`Pursuer.command` at a
+time. Assigned a target, it intercepts that track on the minimal-time path (re-solved
+every step), going around obstacles (a visibility-graph route) when the straight part would
+cross one, and tracks it once close; otherwise it follows its plan. It never drives forward
+out of C_free or into another robot: it steers to the clear heading nearest its goal's
+direction, and rotates in place when boxed in.
+"""
+
+from dataclasses import dataclass
+import math
+from typing import Optional, Sequence
+
+from shapely.geometry import LineString, Point, Polygon
+from shapely.prepared import prep
+
+from mp_msgs_py import names
+from mp_msgs_py.domain import TrackEstimate, UnicycleState
+from mp_msgs_py.scenario import PursuerSpec
+from mp_msgs_py.workspace import exit_time, free_space
+from mp_pursuit.controllers import (
+    follow_waypoints,
+    intercept_command,
+    Limits,
+    TargetEstimate,
+    wrap,
+)
+from mp_pursuit.detour import DetourPlanner
+from mp_pursuit.intercept import path_points, Status
+
+SEPARATION = 0.15
+"""Clearance (m) kept between platforms, beyond their radii."""
+
+
+@dataclass(frozen=True)
+class PursuitConfig:
+    """Tunables of the controller (the pursuit node's parameters)."""
+
+    control_period: float = 0.05
+    odom_timeout: float = 0.5
+    plan_timeout: float = 30.0
+    track_timeout: float = 2.0
+    handover: float = 0.5
+    waypoint_tolerance: float = 0.1
+
+
+@dataclass
+class Command:
+    """A velocity command, and why or how it was chosen."""
+
+    v: float
+    w: float
+    stopped: str = ''
+    """Why the robot was stopped (empty when it was not)."""
+    intercept: Optional[tuple[float, float, list]] = None
+    """The planned interception point and the path to it, when pursuing."""
+    warning: str = ''
+
+
+class Pursuer:
+    """The controller of one pursuer."""
+
+    def __init__(self, spec: PursuerSpec, boundary: Sequence[Sequence[float]],
+                 obstacles: Sequence, config: PursuitConfig = PursuitConfig()):
+        self.spec = spec
+        self.config = config
+        self._boundary = boundary
+        self._free = free_space(boundary, obstacles, spec.platform_radius)
+        self._free_prep = prep(self._free)
+        self._workspace = prep(Polygon(boundary))
+        self._detours: Optional[DetourPlanner] = None  # built on the first detour
+        self.plan: list[tuple[float, float]] = []
+        self._plan_stamp = -math.inf
+        self.target = names.NO_TARGET
+        self.tracks: dict[int, TrackEstimate] = {}
+        self.others: dict[int, tuple[float, float, float]] = {}  # j -> (x, y, radius)
+        self._goal: Optional[tuple[float, float]] = None  # where the robot wants to go now
+
+    @property
+    def limits(self) -> Limits:
+        """Speed limits and control period."""
+        return Limits(self.spec.v_max, self.spec.w_max, self.config.control_period)
+
+    def set_plan(self, stamp: float, waypoints: Sequence[tuple[float, float]]) -> None:
+        """Replace the plan (followed when there is no target)."""
+        self._plan_stamp, self.plan = stamp, list(waypoints)
+
+    def set_track(self, track: TrackEstimate) -> None:
+        """Record a confirmed track's estimate."""
+        self.tracks[track.track_id] = track
+
+    def set_other(self, index: int, x: float, y: float, radius: float) -> None:
+        """Record another robot's platform, an obstacle to avoid."""
+        self.others[index] = (x, y, radius)
+
+    def command(self, now: float, stamp: float, s: UnicycleState) -> Command:
+        """Return the command at ``now`` for the state ``s`` measured at ``stamp``."""
+        cfg = self.config
+        if now - stamp > cfg.odom_timeout:
+            return Command(0.0, 0.0, stopped=f'odometry {now - stamp:.2f} s old')
+        self._goal = None
+        out = Command(0.0, 0.0)
+        if self.target != names.NO_TARGET:
+            out = self._pursue(now, s)
+            if out.stopped:
+                return out
+        elif self.plan and now - self._plan_stamp <= cfg.plan_timeout:
+            out.v, out.w, reached = follow_waypoints(s.x, s.y, s.theta, self.plan, self.limits,
+                                                     cfg.waypoint_tolerance)
+            self.plan = self.plan[reached:]
+            self._goal = self.plan[0] if self.plan else None
+        if out.v > 0.0 and not self._safe(s, out.v, out.w):
+            out.v, out.w = self._avoid(s, out.v, out.w)
+        return out
+
+    def _safe(self, s: UnicycleState, v: float, w: float,
+              heading: Optional[float] = None) -> bool:
+        """Return whether the next steps keep the platform in C_free and off other robots."""
+        dt = 4.0 * self.config.control_period
+        h = s.theta + 0.5 * w * dt if heading is None else heading
+        x, y = s.x + v * dt * math.cos(h), s.y + v * dt * math.sin(h)
+        if not self._free_prep.covers(LineString([(s.x, s.y), (x, y)])):
+            return False
+        need = self.spec.platform_radius + SEPARATION
+        for ox, oy, r in self.others.values():
+            gap = math.hypot(x - ox, y - oy)
+            if gap < need + r and gap < math.hypot(s.x - ox, s.y - oy):
+                return False  # closer than allowed, and closing in
+        return True
+
+    def _avoid(self, s: UnicycleState, v: float, w: float) -> tuple[float, float]:
+        """Steer to the clear heading nearest the goal's direction; rotate if none is clear.
+
+        The candidates are measured from the goal's direction in the map frame (not from the
+        robot's heading), so the choice stays the same while the robot turns towards it.
+        """
+        wanted = math.atan2(self._goal[1] - s.y, self._goal[0] - s.x) if self._goal \
+            else s.theta + 0.5 * w * 4.0 * self.config.control_period
+        v = max(v, 0.5 * self.spec.v_max)  # probe far enough to judge a heading
+        for offset in (0.0, 0.5, -0.5, 1.0, -1.0, 1.5, -1.5, 2.0, -2.0, 2.6, -2.6, math.pi):
+            heading = wanted + offset
+            if self._safe(s, v, 0.0, heading):
+                err = wrap(heading - s.theta)
+                turn = max(-self.spec.w_max, min(self.spec.w_max, 3.0 * err))
+                forward = v * math.cos(err) if abs(err) < math.pi / 4 else 0.0
+                # The robot moves along its current heading while it turns: check that.
+                return (forward if self._safe(s, forward, turn) else 0.0), turn
+        # Boxed in: rotate (a rotation never moves the platform) until a heading clears.
+        return 0.0, math.copysign(self.spec.w_max, w if w else 1.0)
+
+    def _pursue(self, now: float, s: UnicycleState) -> Command:
+        track = self.tracks.get(self.target)
+        if track is None or now - track.stamp > self.config.track_timeout:
+            return Command(0.0, 0.0, stopped=f'no fresh estimate of track {self.target}')
+        x, y = track.at(now)
+        self._goal = (x, y)
+        est = TargetEstimate(x, y, track.vx, track.vy)
+        horizon = exit_time(self._boundary, x, y, track.vx, track.vy) if \
+            self._workspace.covers(Point(x, y)) else 0.0
+        v, w, sol = intercept_command(s.x, s.y, s.theta, est, self.limits, horizon,
+                                      self.config.handover)
+        out = Command(v, w)
+        if sol.status is Status.OK:
+            path = path_points(s.x, s.y, s.theta, self.spec.v_max, self.spec.w_max, sol)
+            if not self._free_prep.covers(LineString(path)):
+                out.v, out.w, path = self._detour(s, (sol.x, sol.y))
+            out.intercept = (sol.x, sol.y, path)
+        elif sol.status is not Status.ALREADY_THERE:
+            out.warning = (f'track {self.target}: no interception can be proven '
+                           f'({sol.status.value}): tracking it')
+        return out
+
+    def _detour(self, s: UnicycleState, goal) -> tuple[float, float, list]:
+        """Go around obstacles: the shortest route to the goal in C_free."""
+        if self._detours is None:
+            self._detours = DetourPlanner(self._free)
+        route = self._detours.route((s.x, s.y), goal)
+        if route is None:
+            return 0.0, 0.0, [(s.x, s.y)]
+        v, w, _ = follow_waypoints(s.x, s.y, s.theta, route, self.limits)
+        return v, w, [(s.x, s.y), *route]
