@@ -9,6 +9,11 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>mp_msgs_py</exec_depend>
+  <!-- the in-process runner and the launcher run the other packages' cores and nodes -->
+  <exec_depend>mp_tracker</exec_depend>
+  <exec_depend>mp_planner</exec_depend>
+  <exec_depend>mp_pursuit</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>

@@ -204,12 +204,16 @@ def build_parser() -> argparse.ArgumentParser:
                         help='scenario file, or a shipped scenario name (default: %(default)s)')
     parser.add_argument('--output', type=Path, default=None,
                         help='run folder (default: output/<scenario name>)')
-    parser.add_argument('--real-time-factor', type=float, default=3.0,
-                        help='sim seconds per wall second, 0 = as fast as possible; the '
-                        'planner and tracker are not in the lockstep loop, so keep it at '
-                        'what they sustain (default: %(default)s)')
+    parser.add_argument('--real-time-factor', type=float, default=0.0,
+                        help='sim seconds per wall second, 0 = as fast as the lockstep chain '
+                        'goes (default: %(default)s); 1 to watch it live')
     parser.add_argument('--no-lockstep', dest='lockstep', action='store_false',
-                        help='let the sim run free instead of waiting for the controllers')
+                        help='let every node run free on sim-time timers (runs then depend '
+                        'on timing) instead of the lockstep chain sim -> tracker -> planner '
+                        '-> pursuits -> sim')
+    parser.add_argument('--in-process', action='store_true',
+                        help='no DDS: step the same cores in this process (the deterministic '
+                        'runner; the same run as the nodes in lockstep), no bag')
     parser.add_argument('--no-record', dest='record', action='store_false',
                         help='do not record a bag (no summary or figure either)')
     parser.add_argument('--no-animation', dest='animation', action='store_false',
@@ -238,6 +242,19 @@ def main(argv: Optional[list[str]] = None) -> int:
     except (FileExistsError, OSError) as exc:
         print(f'marco_polo: error: {exc}', file=sys.stderr)
         return 2
+    if args.in_process:
+        from mp_sim.report import write_report
+        from mp_sim.runner import run_in_process
+        print(f'marco_polo: {scenario.name}: in-process runner -> {output}')
+        try:
+            run_data = run_in_process(scenario)
+        except KeyboardInterrupt:
+            print('marco_polo: interrupted (exit 130)')
+            return 130
+        report = write_report(scenario, run_data, output, args.animation)
+        print(report.text)
+        print('marco_polo: run completed (exit 0)')
+        return 0
     bag = output / 'bag' if args.record else None
     specs = node_specs(scenario, scenario.source, bag, args.real_time_factor, args.lockstep,
                        args.sim_only)

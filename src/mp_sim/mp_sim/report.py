@@ -180,10 +180,13 @@ def animate_run(scenario: Scenario, run: RunData, path: Path, frame_step: float 
     return len(times)
 
 
-def write_report(scenario: Scenario, bag: Path, output: Path,
+def write_report(scenario: Scenario, bag: Path | RunData, output: Path,
                  animation: bool = True) -> Report:
-    """Read the bag; write ``summary.json``, ``summary.txt``, ``run.png`` (and ``run.gif``)."""
-    run = load_run(bag)
+    """Write ``summary.json``, ``summary.txt``, ``run.png`` (and ``run.gif``) of a run.
+
+    ``bag`` is the run's bag, or the run itself (from the in-process runner).
+    """
+    run = bag if isinstance(bag, RunData) else load_run(bag)
     summary = summarize_run(scenario, run)
     text = summary_text(summary)
     (output / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')

@@ -227,6 +227,10 @@ class SimNode(Node):
                     f'timeout ({self.lockstep_timeouts} timeouts so far)',
                     throttle_duration_sec=2.0)
                 self._awaiting.clear()
+            if self.world.finished:
+                # Only now: in lockstep every stage has finished the last step, too.
+                self._finish()
+                return
             if self._rtf() > 0.0 and not self._due(now):
                 return
             self._advance()
@@ -245,8 +249,6 @@ class SimNode(Node):
         if self._lockstep():
             self._awaiting = self._controllers()
             self._await_since = self._now()
-        if w.finished:
-            self._finish()
 
     def _controllers(self) -> set[int]:
         return {i for i, sub in enumerate(self._cmd_subs) if sub.get_publisher_count() > 0}

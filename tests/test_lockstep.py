@@ -1,0 +1,95 @@
+"""Lockstep plumbing: when a periodic task is due, and the step gate's completeness."""
+
+import random
+
+from conftest import spin_until
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from std_msgs.msg import Header
+
+from mp_msgs_py import conversions as cv, qos
+from mp_msgs_py.cadence import Cadence
+from mp_msgs_py.lockstep import step_done, StepGate
+
+
+@pytest.mark.parametrize('dt,period', [(0.05, 0.1), (0.05, 1.0), (0.1, 0.3), (0.01, 0.07)])
+def test_cadence_is_due_on_the_first_step_at_or_after_each_multiple(dt, period):
+    cadence = Cadence(period)
+    steps = [cv.time_from_msg(cv.time_to_msg(k * dt)) for k in range(2000)]
+    due = [t for t in steps if cadence.due(t)]
+    # Brute force: for each multiple m * period in range, the first step >= it (to 1e-9).
+    expected = []
+    m = 0
+    while m * period <= steps[-1] + 1e-9:
+        first = next(t for t in steps if t >= m * period - 1e-9)
+        if not expected or first != expected[-1]:
+            expected.append(first)
+        m += 1
+    assert due == expected
+
+
+def test_cadence_late_start_keeps_the_grid():
+    cadence = Cadence(1.0)
+    assert cadence.due(2.5)
+    assert not cadence.due(2.9)
+    assert cadence.due(3.0)
+    with pytest.raises(ValueError):
+        Cadence(0.0)
+
+
+@pytest.mark.ros
+def test_gate_runs_each_step_after_every_message_before_its_notice(ros_context):
+    """Bursts of several messages per topic, the notice right behind them: none is missed.
+
+    rclpy takes one message per subscription per wait, so a stage that ran on the notice's
+    arrival would often miss the end of a burst; the gate must not.
+    """
+    upstream = Node('upstream', context=ros_context)
+    pubs = [upstream.create_publisher(Header, topic, qos.SENSOR_STREAM)
+            for topic in ('a', 'b')]
+    notice = upstream.create_publisher(Header, 'up/step_done', qos.LOCKSTEP)
+    stage = Node('stage', context=ros_context)
+    received: dict[float, int] = {}
+    seen_at_step: list[tuple[float, int]] = []
+    naive: list[tuple[float, int]] = []
+
+    def on_step(t):
+        seen_at_step.append((t, received.get(t, 0)))
+    gate = StepGate(stage, 'up/step_done', 'stage/step_done', on_step)
+
+    def on_data(msg):
+        t = cv.time_from_msg(msg.stamp)
+        received[t] = received.get(t, 0) + 1
+    for topic in ('a', 'b'):
+        stage.create_subscription(Header, topic, gate.counted(on_data), qos.SENSOR_STREAM)
+    stage.create_subscription(Header, 'up/step_done',
+                              lambda m: naive.append((cv.time_from_msg(m.stamp),
+                                                      received.get(cv.time_from_msg(m.stamp),
+                                                                   0))), qos.LOCKSTEP)
+    done = []
+    upstream.create_subscription(Header, 'stage/step_done',
+                                 lambda m: done.append(cv.time_from_msg(m.stamp)),
+                                 qos.LOCKSTEP)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(upstream)
+    ex.add_node(stage)
+    assert spin_until(ex, lambda: all(p.get_subscription_count() for p in pubs)
+                      and notice.get_subscription_count() == 2, timeout=10.0)
+    rng = random.Random(3)
+    sent = {}
+    for k in range(40):
+        t = cv.time_from_msg(cv.time_to_msg(0.05 * k))
+        sent[t] = 0
+        for pub in pubs:
+            for _ in range(rng.randint(0, 4)):
+                pub.publish(step_done(t))
+                sent[t] += 1
+        notice.publish(step_done(t))
+        assert spin_until(ex, lambda t=t: done and done[-1] == t, timeout=10.0), f'step {t}'
+    assert seen_at_step == list(sent.items())
+    assert gate.steps_run == 40
+    # What the naive stage saw, for the record: the gate is there because it can differ.
+    print('naive stage saw incomplete steps:', sum(n < sent[t] for t, n in naive))
+    upstream.destroy_node()
+    stage.destroy_node()
