@@ -196,6 +196,45 @@ def bench_weights() -> None:
               f'{[round(p.channel.reward, 3) for p in plans]}')
 
 
+def bench_run_replans() -> None:
+    """Print the planner's replan times over the default run, with and without the cache."""
+    import statistics
+    import time
+
+    from mp_planner import coordinator
+    from mp_planner.replan import CellCache
+    from mp_sim.runner import run_in_process
+    print("6. The planner's replans over the default run (in-process runner, same run)")
+    sc = load_scenario('paper')
+    plain = coordinator.Coordinator.replan
+    for cached in (True, False):
+        times: list[tuple[float, int]] = []
+
+        def timed_replan(self, t, times=times):
+            start = time.perf_counter()
+            out = plain(self, t)
+            times.append((time.perf_counter() - start, out.hypotheses))
+            return out
+        coordinator.Coordinator.replan = timed_replan
+        saved = CellCache.get
+        if not cached:
+            CellCache.get = lambda self, key, make: make()
+        try:
+            run = run_in_process(sc)
+        finally:
+            coordinator.Coordinator.replan = plain
+            CellCache.get = saved
+        by_h = {}
+        for dt, h in times:
+            by_h.setdefault(h, []).append(dt)
+        figures = ', '.join(f'{h} hypotheses: median {statistics.median(v) * 1e3:.1f} ms '
+                            f'({len(v)} replans)' for h, v in sorted(by_h.items()))
+        print(f'   {"with" if cached else "without"} the cell cache: all {len(times)} replans '
+              f'median {statistics.median(dt for dt, _ in times) * 1e3:.1f} ms, max '
+              f'{max(dt for dt, _ in times) * 1e3:.1f} ms; {figures}; '
+              f'{len(run.captures)} captures')
+
+
 def main() -> None:
     """Run every benchmark."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
@@ -205,6 +244,7 @@ def main() -> None:
     bench_decomposition(args.quick)
     bench_replan(args.quick)
     bench_weights()
+    bench_run_replans()
 
 
 if __name__ == '__main__':

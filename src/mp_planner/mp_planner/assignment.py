@@ -19,7 +19,13 @@ from shapely.geometry.base import BaseGeometry
 from mp_msgs_py.domain import TrackEstimate
 from mp_msgs_py.workspace import exit_time
 from mp_planner.channel import Weights
-from mp_planner.replan import DetectionPlan, plan_detection, PursuerState, TrackHypothesis
+from mp_planner.replan import (
+    CellCache,
+    DetectionPlan,
+    plan_detection,
+    PursuerState,
+    TrackHypothesis,
+)
 from mp_pursuit.intercept import solve, Status
 
 
@@ -53,7 +59,8 @@ def plan_free_pursuers(boundary: np.ndarray, free: BaseGeometry,
                        pursuers: Mapping[int, PursuerInfo], all_pursuers: Sequence[PursuerInfo],
                        tracks: Sequence[TrackHypothesis], k: int, weights: Weights,
                        seeing: Mapping[int, set] | None = None,
-                       committed: Mapping[int, int] | None = None) -> dict[int, DetectionPlan]:
+                       committed: Mapping[int, int] | None = None,
+                       cache: CellCache | None = None) -> dict[int, DetectionPlan]:
     """Return each free pursuer's channel, with every hypothesised track credited once.
 
     ``seeing[i]`` are the tracks pursuer i's disc covers now: its continued detections would
@@ -63,10 +70,11 @@ def plan_free_pursuers(boundary: np.ndarray, free: BaseGeometry,
     """
     states = [PursuerState(p.x, p.y, p.sensor_radius) for p in all_pursuers]
     seeing = seeing or {}
+    cache = CellCache() if cache is None else cache  # shared by the calls below
 
     def plan_one(i: int, excluded: set) -> DetectionPlan | None:
         own = [t for t in tracks if t.track_id not in excluded | seeing.get(i, set())]
-        out = plan_detection(boundary, free, states, own, k, weights, movable=[i])
+        out = plan_detection(boundary, free, states, own, k, weights, movable=[i], cache=cache)
         return out[0] if out else None
 
     claimed: set = set()
@@ -75,7 +83,7 @@ def plan_free_pursuers(boundary: np.ndarray, free: BaseGeometry,
         if i not in pursuers:
             continue
         own = [t for t in tracks if t.track_id == tid and tid not in claimed]
-        out = plan_detection(boundary, free, states, own, k, weights, movable=[i])
+        out = plan_detection(boundary, free, states, own, k, weights, movable=[i], cache=cache)
         if out and tid in out[0].channel.credited:
             final[i] = out[0]
             claimed.add(tid)

@@ -23,6 +23,7 @@ from mp_planner.assignment import (
 )
 from mp_planner.channel import Weights
 from mp_planner.cspace import free_space
+from mp_planner.replan import CellCache
 
 
 @dataclass
@@ -63,6 +64,7 @@ class Coordinator:
         self.targets = dict.fromkeys(range(len(scenario.pursuers)), names.NO_TARGET)
         self._dirty = False
         self.replans = 0
+        self.cells = CellCache()
 
     def set_pose(self, index: int, state: UnicycleState) -> None:
         """Record pursuer ``index``'s latest state."""
@@ -139,7 +141,7 @@ class Coordinator:
         plans = plan_free_pursuers(
             sc.boundary, self._free, free, list(info.values()), hyps, sc.k_coverage,
             self._weights, seen_by(free, current),
-            {i: tid for i, (tid, _) in self._observing.items()}) if free else {}
+            {i: tid for i, (tid, _) in self._observing.items()}, self.cells) if free else {}
         for i, plan in plans.items():
             if plan.channel.credited and i not in self._observing:
                 tid = min(plan.channel.credited)

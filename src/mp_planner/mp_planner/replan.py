@@ -2,9 +2,12 @@
 
 C-targets depend on each sensor's radius, so the cells are decomposed once per distinct
 radius and shared by the pursuers that have it; coverage gains are computed per pursuer for
-all cell centroids of its decomposition in one batched call.
+all cell centroids of its decomposition in one batched call. A :class:`CellCache` keeps
+the decompositions (and their cells' heading intervals) across calls: the coordinator plans
+its pursuers one at a time, and between replans the hypotheses often do not change.
 """
 
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -45,15 +48,43 @@ class DetectionPlan:
     decomposition: Decomposition
 
 
+class CellCache:
+    """The decomposition and cell heading intervals per (radius, hypotheses), last used kept.
+
+    Valid for one free space, boundary and quadrature (one per planner): the key holds only
+    what changes during a run.
+    """
+
+    def __init__(self, size: int = 16):
+        self._size = size
+        self._entries: OrderedDict = OrderedDict()
+        self.hits = self.misses = 0
+
+    def get(self, key, make):
+        """Return the entry for ``key``, made by ``make()`` when absent."""
+        if key in self._entries:
+            self.hits += 1
+            self._entries.move_to_end(key)
+            return self._entries[key]
+        self.misses += 1
+        value = self._entries[key] = make()
+        if len(self._entries) > self._size:
+            self._entries.popitem(last=False)
+        return value
+
+
 def plan_detection(boundary: np.ndarray, free: BaseGeometry,
                    pursuers: Sequence[PursuerState], tracks: Sequence[TrackHypothesis],
                    k: int, weights: Weights, movable: Sequence[int] | None = None,
-                   panels_per_metre: float = 1.0) -> list[DetectionPlan]:
+                   panels_per_metre: float = 1.0,
+                   cache: CellCache | None = None) -> list[DetectionPlan]:
     """Return the channel of each movable pursuer (all by default), others held in place.
 
     Gains are P_S^k with the pursuer's sensor at a cell's centroid and the other sensors
-    where they are, minus P_S^k now.
+    where they are, minus P_S^k now. ``cache`` (for one ``free`` and ``boundary``) keeps the
+    decompositions between calls.
     """
+    cache = CellCache() if cache is None else cache
     movable = range(len(pursuers)) if movable is None else movable
     centres = np.array([(p.x, p.y) for p in pursuers], dtype=float).reshape(-1, 2)
     radii = np.array([p.sensor_radius for p in pursuers], dtype=float)
@@ -64,11 +95,13 @@ def plan_detection(boundary: np.ndarray, free: BaseGeometry,
     for i in movable:
         r = float(radii[i])
         if r not in per_radius:
-            regions = [c_target(hypothesis_region(t.points, t.half_width), r) for t in tracks]
-            d = decompose(free, regions)
-            cents = np.array([c.centroid for c in d.cells]).reshape(-1, 2)
-            per_radius[r] = (d, heading_intervals(boundary, rule, cents,
-                                                  np.full(len(cents), r)))
+            def cells(r=r):
+                regions = [c_target(hypothesis_region(t.points, t.half_width), r)
+                           for t in tracks]
+                d = decompose(free, regions)
+                cents = np.array([c.centroid for c in d.cells]).reshape(-1, 2)
+                return d, heading_intervals(boundary, rule, cents, np.full(len(cents), r))
+            per_radius[r] = cache.get((r, tuple(tracks), panels_per_metre), cells)
         d, (c_lo, c_hi) = per_radius[r]
         start = d.locate(centres[i, 0], centres[i, 1], tolerance=0.5)
         if start is None:
