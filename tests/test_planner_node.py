@@ -14,6 +14,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Header, Int32, Int32MultiArray, String
+from visualization_msgs.msg import MarkerArray
 
 from mp_msgs_py import conversions as cv, names, qos
 from mp_msgs_py.domain import Capture, TargetState, TrackEstimate, UnicycleState
@@ -63,6 +64,9 @@ class Script:
             node.create_subscription(Path, names.pursuer_topic(i, names.PLAN),
                                      lambda m, i=i: self.plan.__setitem__(
                                          i, cv.path_from_msg(m)), qos.LATCHED_STATE)
+        self.markers = None
+        node.create_subscription(MarkerArray, names.PLAN_MARKERS,
+                                 lambda m: setattr(self, 'markers', m), qos.SENSOR_STREAM)
         node.create_subscription(Header, names.PLANNER_STEP_DONE,
                                  lambda m: self.done.append(cv.time_from_msg(m.stamp)),
                                  qos.LOCKSTEP)
@@ -138,6 +142,12 @@ def test_detect_observe_pursue_capture(ros_context):
         assert abs(end[1] - now.y) <= s.sc.pursuers[i].sensor_radius + 0.2, (
             'the observer ends where its disc covers the line')
         assert end[0] >= now.x - s.sc.pursuers[i].sensor_radius, 'ahead of the target'
+        # The markers show the plans, the cells (observation cells apart) and the graph.
+        by_ns = {m.ns: m for m in s.markers.markers}
+        assert {'plans', 'cells', 'observation_cells', 'graph'} <= set(by_ns)
+        assert by_ns['observation_cells'].points and by_ns['graph'].points
+        ys = [p.y for p in by_ns['observation_cells'].points]
+        assert min(ys) >= now.y - 2.0 and max(ys) <= now.y + 2.0, 'around the line y = 8'
 
         # Confirmed: the pursuer with the shortest predicted interception pursues it.
         s.step(1.5, confirmed=[track(4, 1.5)], events={4: 3})

@@ -83,3 +83,35 @@ def robots_markers(stamp: float, states: Sequence[UnicycleState],
         m.lifetime.nanosec = int((lifetime % 1.0) * 1e9)
         out.markers.append(m)
     return out
+
+
+CELL_COLOUR: Rgba = (0.5, 0.5, 0.5, 0.6)
+OBSERVATION_CELL_COLOUR: Rgba = (1.0, 0.6, 0.0, 0.9)
+GRAPH_COLOUR: Rgba = (0.1, 0.6, 0.1, 0.6)
+
+
+def cells_markers(stamp: float, cells: Sequence[tuple[Sequence[Sequence[float]], bool]],
+                  links: Sequence[Sequence[Sequence[float]]]) -> list[Marker]:
+    """Return a decomposition's cell outlines and its connectivity graph.
+
+    ``cells`` are (exterior ring, is an observation cell); ``links`` are polylines (centroid,
+    shared-edge midpoint, centroid) of the graph's arcs. Namespaces ``cells``,
+    ``observation_cells`` and ``graph``, one LINE_LIST each.
+    """
+    out = []
+    for ns, observed, colour in (('cells', False, CELL_COLOUR),
+                                 ('observation_cells', True, OBSERVATION_CELL_COLOUR)):
+        m = _marker(stamp, ns, 0, Marker.LINE_LIST, colour)
+        m.scale.x = 0.015
+        for ring, is_obs in cells:
+            if is_obs == observed:
+                for a, b in zip(ring[:-1], ring[1:]):
+                    m.points += [_pt(*a[:2]), _pt(*b[:2])]
+        out.append(m)
+    m = _marker(stamp, 'graph', 0, Marker.LINE_LIST, GRAPH_COLOUR)
+    m.scale.x = 0.01
+    for line in links:
+        for a, b in zip(line[:-1], line[1:]):
+            m.points += [_pt(*a[:2]), _pt(*b[:2])]
+    out.append(m)
+    return out

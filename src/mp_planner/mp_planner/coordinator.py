@@ -9,6 +9,7 @@ a track gaining an event.
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import Optional
 
 from mp_msgs_py import names
 from mp_msgs_py.cadence import Cadence
@@ -23,6 +24,7 @@ from mp_planner.assignment import (
 )
 from mp_planner.channel import Weights
 from mp_planner.cspace import free_space
+from mp_planner.decomposition import Decomposition
 from mp_planner.replan import CellCache
 
 
@@ -37,6 +39,8 @@ class Decision:
     targets: dict[int, int] = field(default_factory=dict)
     """Every pursuer's target track, :data:`names.NO_TARGET` for none."""
     hypotheses: int = 0
+    cells: Optional[Decomposition] = None
+    """The decomposition the plans were made on (an observer's, else the first pursuer's)."""
     notes: list[str] = field(default_factory=list)
     """What changed, in words, for the log."""
 
@@ -161,6 +165,9 @@ class Coordinator:
                                  f'{f" track_{target}" if target >= 0 else ""}')
             self.modes[i], self.targets[i] = mode, target
         out.modes, out.targets = dict(self.modes), dict(self.targets)
+        if plans:
+            shown = min(plans, key=lambda i: (not plans[i].channel.credited, i))
+            out.cells = plans[shown].decomposition
         out.hypotheses = len(hyps)
         self.replans += 1
         return out

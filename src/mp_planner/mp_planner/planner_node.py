@@ -25,6 +25,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from mp_msgs_py import conversions as cv, names, qos
 from mp_msgs_py.lockstep import counted_by, StepGate
+from mp_msgs_py.markers import cells_markers
 from mp_msgs_py.nodes import float_range, int_range, run
 from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario
 from mp_planner.coordinator import Coordinator, Decision
@@ -148,6 +149,12 @@ class PlannerNode(Node):
             if decision.targets[i] != self._published[i][1]:
                 self._target_pubs[i].publish(Int32(data=decision.targets[i]))
             self._published[i] = (mode, decision.targets[i])
+        if decision.cells is not None:
+            d = decision.cells
+            markers.markers += cells_markers(
+                decision.t, [(list(c.polygon.exterior.coords), bool(c.label)) for c in d.cells],
+                [(d.graph.nodes[a]['centroid'], data['midpoint'], d.graph.nodes[b]['centroid'])
+                 for a, b, data in d.graph.edges(data=True)])
         self._marker_pub.publish(markers)
 
 
