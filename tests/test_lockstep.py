@@ -93,3 +93,27 @@ def test_gate_runs_each_step_after_every_message_before_its_notice(ros_context):
     print('naive stage saw incomplete steps:', sum(n < sent[t] for t, n in naive))
     upstream.destroy_node()
     stage.destroy_node()
+
+
+@pytest.mark.ros
+def test_a_repeated_notice_is_passed_on_and_never_rerun(ros_context):
+    upstream = Node('upstream', context=ros_context)
+    notice = upstream.create_publisher(Header, 'up/step_done', qos.LOCKSTEP)
+    stage = Node('stage', context=ros_context)
+    ran = []
+    StepGate(stage, 'up/step_done', 'stage/step_done', ran.append)
+    done = []
+    upstream.create_subscription(Header, 'stage/step_done',
+                                 lambda m: done.append(cv.time_from_msg(m.stamp)),
+                                 qos.LOCKSTEP)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(upstream)
+    ex.add_node(stage)
+    assert spin_until(ex, lambda: notice.get_subscription_count() == 1 and
+                      stage.count_subscribers('stage/step_done') == 1, timeout=10.0)
+    for t, expected in ((0.0, 1), (0.0, 2), (0.05, 3), (0.0, 4)):
+        notice.publish(step_done(t))
+        assert spin_until(ex, lambda n=expected: len(done) == n, timeout=10.0)
+    assert ran == [0.0, 0.05] and done == [0.0, 0.0, 0.05, 0.0]
+    upstream.destroy_node()
+    stage.destroy_node()

@@ -28,6 +28,7 @@ class StepGate:
         self._taken = 0
         self._mark = 0
         self.steps_run = 0
+        self._last: Optional[float] = None
         self._done_pub = node.create_publisher(Header, done, qos.LOCKSTEP) if done else None
         node.create_subscription(Header, upstream, self._on_upstream, qos.LOCKSTEP)
         self._guard = node.create_guard_condition(self._on_guard)
@@ -41,7 +42,16 @@ class StepGate:
 
     def _on_upstream(self, msg: Header) -> None:
         self._taken += 1
-        self._steps.append(cv.time_from_msg(msg.stamp))
+        t = cv.time_from_msg(msg.stamp)
+        if self._last is not None and t <= self._last:
+            # A repeated notice (the sim repeats one nobody answered: a stage further down
+            # may have missed ours while still discovering us). Pass it on; never rerun.
+            if self._done_pub is not None:
+                self._done_pub.publish(step_done(t))
+            return
+        if t in self._steps:
+            return
+        self._steps.append(t)
         self._arm()
 
     def _arm(self) -> None:
@@ -55,6 +65,7 @@ class StepGate:
             self._arm()  # messages were still coming in: look again after one more wait
             return
         t = self._steps.popleft()
+        self._last = t
         self._on_step(t)
         self.steps_run += 1
         if self._done_pub is not None:

@@ -31,8 +31,10 @@ from mp_msgs_py.nodes import float_range, int_range, run
 from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario
 from mp_sim.world import StepEvents, World
 
-STAGE_SETTLE = 1.0
+STAGE_SETTLE = 2.0
 """Wall seconds between seeing every lockstep stage and the first step."""
+RENOTICE = 1.0
+"""Wall seconds without every answer after which a step's notice is repeated."""
 
 
 class SimNode(Node):
@@ -113,6 +115,7 @@ class SimNode(Node):
                                                        qos.LOCKSTEP)
                               for topic in (names.TRACKER_STEP_DONE, names.PLANNER_STEP_DONE)]
         self._stages_seen: Optional[float] = None
+        self._noticed = 0.0
         self._cmd_subs = [self.create_subscription(
             Twist, names.pursuer_topic(i, names.CMD_VEL), partial(self._on_cmd_vel, i),
             qos.COMMAND) for i in range(n)]
@@ -220,6 +223,11 @@ class SimNode(Node):
             now = self._now()
             if self._lockstep() and self._awaiting:
                 if now - self._await_since < self.get_parameter('lockstep_timeout').value:
+                    if now - self._noticed > RENOTICE:
+                        # Say it again: a stage may have missed a notice while discovering
+                        # another (volatile topics); stages that ran the step pass it on.
+                        self._noticed = now
+                        self._done_pub.publish(step_done(self.world.t))
                     return
                 self.lockstep_timeouts += 1
                 self.get_logger().warn(
@@ -286,6 +294,7 @@ class SimNode(Node):
                 [p.platform_side for p in sc.pursuers], targets, lifetime=2.0 / rate))
         # Last: everything of this step has been published (the lockstep chain starts here).
         self._done_pub.publish(step_done(t))
+        self._noticed = self._now()
 
     def _finish(self) -> None:
         w = self.world
