@@ -25,7 +25,7 @@ import shapely
 from mp_msgs_py.scenario import load_scenario
 from mp_planner.channel import channel_waypoints, smooth_waypoints, Weights
 from mp_planner.coverage import coverage_monte_carlo, track_coverage
-from mp_planner.cspace import free_space
+from mp_planner.cspace import free_space, planning_free_space
 from mp_planner.decomposition import decompose
 from mp_planner.replan import plan_detection, PursuerState, TrackHypothesis
 
@@ -134,7 +134,7 @@ def bench_decomposition(quick: bool) -> None:
     slope = np.polyfit(np.log(nus), np.log(times), 1)[0]
     print(f'   fitted growth exponent: time ~ nu^{slope:.2f} (target <= 1.3)')
     sc = load_scenario('paper')
-    free = free_space(sc.boundary, sc.obstacles, sc.pursuers[0].platform_radius)
+    free = planning_free_space(sc.boundary, sc.obstacles, sc.pursuers[0].platform_radius)
     start, goal = (0.5, 0.5), (9.3, 9.4)
 
     def cells_query():
@@ -162,7 +162,7 @@ def bench_decomposition(quick: bool) -> None:
 def paper_replan_inputs():
     """Return the paper scenario, its free space, pursuers and two tracks."""
     sc = load_scenario('paper')
-    free = free_space(sc.boundary, sc.obstacles, sc.pursuers[0].platform_radius)
+    free = planning_free_space(sc.boundary, sc.obstacles, sc.pursuers[0].platform_radius)
     pursuers = [PursuerState(p.x, p.y, p.sensor_radius) for p in sc.pursuers]
     tracks = [TrackHypothesis(0, ((0.0, 3.0), (10.0, 6.0)), 0.1),
               TrackHypothesis(1, ((10.0, 8.6), (0.0, 2.6)), 0.1)]

@@ -37,6 +37,10 @@ PLAN_MARKERS = 'markers/plans'
 SIM_STEP_DONE = 'sim/step_done'
 TRACKER_STEP_DONE = 'tracker/step_done'
 PLANNER_STEP_DONE = 'planner/step_done'
+RECORDER_PROGRESS = 'recorder/progress'
+"""std_msgs/Header: the latest step (``sim/step_done``) the recorder wrote; the sim keeps
+within a few steps of it when it records, so that no writer's history overflows ahead of
+the bag."""
 
 MAP_FRAME = 'map'
 PURSUER_PREFIX = 'pursuer_'

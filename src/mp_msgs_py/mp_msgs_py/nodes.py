@@ -6,13 +6,17 @@ bag) is one line on stderr and exit code 2, and the node is destroyed and the co
 shut down whatever happened.
 """
 
+import signal
 import sys
+import threading
+import time
 from typing import Callable, Optional, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from mp_msgs_py.scenario import ScenarioError
 
@@ -38,19 +42,34 @@ def int_range(lo: int, hi: int) -> list[IntegerRange]:
 
 def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
         done: Optional[Callable[[N], bool]] = None,
-        on_exit: Optional[Callable[[N], None]] = None) -> int:
-    """Create a node with ``make`` and spin it until shutdown, or until ``done(node)``."""
-    rclpy.init(args=args)
+        on_exit: Optional[Callable[[N], None]] = None,
+        drain: Optional[Callable[[N], int]] = None) -> int:
+    """Create a node with ``make`` and spin it until shutdown, or until ``done(node)``.
+
+    With ``drain`` (a count of the messages the node has handled), SIGINT and SIGTERM do not
+    shut the context down at once: the node goes on taking what has already arrived until
+    the count stops growing for ``DRAIN_QUIET`` wall seconds (at most ``DRAIN_LIMIT``), so
+    that a recorder stopped right after the last publisher loses nothing.
+    """
+    stop = threading.Event()
+    if drain is not None:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.set())
+    else:
+        rclpy.init(args=args)
     node = None
     try:
         node = make()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        if done is None:
+        if done is None and drain is None:
             executor.spin()
         else:
-            while rclpy.ok() and not done(node):
+            while rclpy.ok() and not stop.is_set() and not (done is not None and done(node)):
                 executor.spin_once(timeout_sec=0.1)
+        if drain is not None and stop.is_set():
+            _drain(executor, lambda: drain(node))
     except USER_ERRORS as exc:
         print(f'{name}: error: {exc}', file=sys.stderr)
         return 2
@@ -63,3 +82,18 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+DRAIN_QUIET = 0.5
+"""Wall seconds without a new message that end a drain."""
+DRAIN_LIMIT = 15.0
+"""Wall seconds a drain may take at most."""
+
+
+def _drain(executor: SingleThreadedExecutor, count: Callable[[], int]) -> None:
+    end = time.monotonic() + DRAIN_LIMIT
+    last, quiet_since = count(), time.monotonic()
+    while time.monotonic() < end and time.monotonic() - quiet_since < DRAIN_QUIET:
+        executor.spin_once(timeout_sec=0.05)
+        if count() != last:
+            last, quiet_since = count(), time.monotonic()

@@ -41,11 +41,12 @@ EVENTS = QoSProfile(
 
 CLOCK = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=1,
+    depth=100,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
-"""``/clock``: rclpy's time source subscribes best effort, depth 1; this matches it."""
+"""``/clock``: rclpy's time source subscribes best effort, depth 1, which this matches; the
+writer keeps 100 so that a reliable recorder a little behind still gets every tick."""
 
 LOCKSTEP = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

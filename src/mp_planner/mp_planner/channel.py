@@ -88,16 +88,18 @@ def best_channel(graph: nx.Graph, start: int, start_xy: Sequence[float],
     w1, w2, w3 = weights.w1, weights.w2, weights.w3
     g = {c: (0.0 if c == start else gain[c]) for c in component}
 
-    adj = graph.adj
-    from_start = {n: _distance(xy_start, xy[n]) for n in adj[start]}
-
-    def arc(a: int, b: int) -> float:
-        if a == start:
-            return from_start[b]
-        if b == start:
-            return from_start[a]
-        data = adj[a][b]
-        return data['distance'] if 'distance' in data else _distance(xy[a], xy[b])
+    # Plain lists of (neighbour, arc length): the searches below visit them many times.
+    # From the start cell an arc is measured from the pursuer, not the centroid.
+    nbrs: dict[int, list[tuple[int, float]]] = {}
+    for c in component:
+        out = []
+        for n, data in graph.adj[c].items():
+            if c == start or n == start:
+                d = _distance(xy_start, xy[n if c == start else c])
+            else:
+                d = data['distance'] if 'distance' in data else _distance(xy[c], xy[n])
+            out.append((n, d))
+        nbrs[c] = out
 
     def terminal(c: int, m: int) -> float:
         return w1 * bin(m).count('1') + w2 * g[c]
@@ -120,8 +122,8 @@ def best_channel(graph: nx.Graph, start: int, start_xy: Sequence[float],
         if m2 & mask[c2] != mask[c2]:
             continue  # no walk enters c2 without crediting its tracks
         fixed, free_bits = m2 & ~mask[c2], m2 & mask[c2]
-        for c in graph.neighbors(c2):
-            cost = lab + w3 * arc(c, c2)
+        for c, d in nbrs[c2]:
+            cost = lab + w3 * d
             sub = free_bits
             while True:  # every m with m | mask[c2] == m2
                 m = fixed | sub
@@ -140,11 +142,11 @@ def best_channel(graph: nx.Graph, start: int, start_xy: Sequence[float],
         if -neg_bound <= best.reward + 1e-12:
             break
         last = path[-1]
-        for n in graph.neighbors(last):
+        for n, d in nbrs[last]:
             if n in path:
                 continue
             m2 = m | mask[n]
-            l2 = length + arc(last, n)
+            l2 = length + d
             value = terminal(n, m2) - w3 * l2
             if value > best.reward + 1e-12:
                 best = Channel(path + (n,), frozenset(j for j in tracks if m2 & bit[j]), l2,

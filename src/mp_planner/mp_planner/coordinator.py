@@ -23,7 +23,7 @@ from mp_planner.assignment import (
     seen_by,
 )
 from mp_planner.channel import Weights
-from mp_planner.cspace import free_space
+from mp_planner.cspace import planning_free_space
 from mp_planner.decomposition import Decomposition
 from mp_planner.replan import CellCache
 
@@ -56,7 +56,7 @@ class Coordinator:
         self._cadence = Cadence(1.0 / replan_rate)
         self._weights = Weights(scenario.w1, scenario.w2, scenario.w3)
         rho = max(p.platform_radius for p in scenario.pursuers)
-        self._free = free_space(scenario.boundary, scenario.obstacles, rho)
+        self._free = planning_free_space(scenario.boundary, scenario.obstacles, rho)
         self.poses: dict[int, UnicycleState] = {}
         self.partial: dict[int, TrackEstimate] = {}
         self.confirmed: dict[int, TrackEstimate] = {}

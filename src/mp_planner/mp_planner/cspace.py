@@ -26,6 +26,21 @@ from shapely.geometry.base import BaseGeometry
 # C-obstacles and the free space are shared with the pursuit (mp_msgs_py.workspace).
 from mp_msgs_py.workspace import c_obstacles, DEFAULT_QUAD_SEGS, free_space, outer_arc_error  # noqa: F401 (re-exported: the planner's C-space API)
 
+PLANNING_QUAD_SEGS = 4
+"""Segments per quarter circle of the C-obstacles the planner decomposes.
+
+The cells are mostly made by the obstacles' arc vertices: with 4 instead of 8 segments the
+paper map has 79 cells instead of 145 and a replan takes about 0.7 of the time, for a
+conservative error of rho (sec(pi / 16) - 1), 3.5 mm for the default platform (against
+0.86 mm). C-targets keep the default: their inscribed error is r (1 - cos(pi / 4q)).
+"""
+
+
+def planning_free_space(boundary: Sequence[Sequence[float]], obstacles: Sequence,
+                        platform_radius: float) -> BaseGeometry:
+    """Return the C_free the planner decomposes (C-obstacles with PLANNING_QUAD_SEGS)."""
+    return free_space(boundary, obstacles, platform_radius, PLANNING_QUAD_SEGS)
+
 
 def inner_arc_error(radius: float, quad_segs: int = DEFAULT_QUAD_SEGS) -> float:
     """Return how far an inscribed polygonal arc of ``radius`` falls inside the arc."""
@@ -54,6 +69,19 @@ def c_target(track: BaseGeometry, sensor_radius: float,
     """
     grown = track.buffer(sensor_radius, quad_segs=quad_segs)
     return grown if clip is None else grown.intersection(clip)
+
+
+def hypothesis_c_target(points: Sequence[Sequence[float]], half_width: float,
+                        sensor_radius: float, quad_segs: int = DEFAULT_QUAD_SEGS) -> BaseGeometry:
+    """Return the C-target of a hypothesis band: its polyline grown by half_width + radius.
+
+    The band is the polyline grown by ``half_width`` and its C-target the band grown by the
+    radius; growing by two discs is growing by one of the summed radius (Minkowski sums), so
+    one buffer gives the same region with half the arc vertices, inscribed within
+    ``(half_width + r) (1 - cos(pi / 4q))``. Fewer vertices, fewer cells.
+    """
+    line = LineString(points) if len(points) > 1 else LineString([points[0], points[0]])
+    return line.buffer(max(half_width, 0.0) + sensor_radius, quad_segs=quad_segs)
 
 
 def polygons(geom: BaseGeometry) -> list[Polygon]:

@@ -16,7 +16,7 @@ from shapely.geometry.base import BaseGeometry
 
 from mp_planner.channel import best_channel, Channel, channel_waypoints, smooth_waypoints, Weights
 from mp_planner.coverage import gains_from_intervals, heading_intervals, perimeter_rule
-from mp_planner.cspace import c_target, hypothesis_region
+from mp_planner.cspace import hypothesis_c_target
 from mp_planner.decomposition import decompose, Decomposition
 
 
@@ -96,8 +96,7 @@ def plan_detection(boundary: np.ndarray, free: BaseGeometry,
         r = float(radii[i])
         if r not in per_radius:
             def cells(r=r):
-                regions = [c_target(hypothesis_region(t.points, t.half_width), r)
-                           for t in tracks]
+                regions = [hypothesis_c_target(t.points, t.half_width, r) for t in tracks]
                 d = decompose(free, regions)
                 cents = np.array([c.centroid for c in d.cells]).reshape(-1, 2)
                 return d, heading_intervals(boundary, rule, cents, np.full(len(cents), r))

@@ -189,7 +189,8 @@ def run(specs: list[NodeSpec], output: Path, out: IO[str] = sys.stdout,
     finally:
         # Stop in reverse start order: the recorder (first started) closes its bag last.
         for p in reversed(procs):
-            p.stop()
+            # The recorder takes what has already arrived before it closes the bag.
+            p.stop(deadline=20.0 if p.spec.name == 'recorder' else 5.0)
         signal.signal(signal.SIGINT, previous)
         signal.signal(signal.SIGTERM, previous_term)
     return status

@@ -17,7 +17,10 @@ import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from std_msgs.msg import Header
 
+from mp_msgs_py import names, qos
 from mp_msgs_py.nodes import float_range, run
 from mp_sim.bag import BagWriter, offered_qos
 
@@ -50,6 +53,9 @@ class RecorderNode(Node):
                              self.get_parameter('storage').value)
         self._subs: dict[str, object] = {}
         self._skipped: set[str] = set()
+        # How far the bag has got, for a sim that must not run ahead of it.
+        self._progress_pub = self.create_publisher(Header, names.RECORDER_PROGRESS,
+                                                   qos.LOCKSTEP)
         self._timer = self.create_timer(self.get_parameter('discovery_period').value,
                                         self._on_discover,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -88,6 +94,9 @@ class RecorderNode(Node):
 
     def _on_message(self, topic: str, data: bytes) -> None:
         self.bag.write(topic, self.get_clock().now().nanoseconds, data)
+        if topic.endswith(f'/{names.SIM_STEP_DONE}'):
+            # The sim's last message of a step: the bag has the step.
+            self._progress_pub.publish(Header(stamp=deserialize_message(data, Header).stamp))
 
     def close(self) -> None:
         """Close the bag and log what it holds."""
@@ -100,8 +109,9 @@ class RecorderNode(Node):
 
 
 def main(args: Optional[list[str]] = None) -> int:
-    """Record until Ctrl-C / SIGTERM, then close the bag."""
-    return run(RecorderNode, 'recorder', args, on_exit=RecorderNode.close)
+    """Record until Ctrl-C / SIGTERM, take what has already arrived, then close the bag."""
+    return run(RecorderNode, 'recorder', args, on_exit=RecorderNode.close,
+               drain=lambda n: sum(n.bag.counts.values()))
 
 
 if __name__ == '__main__':

@@ -33,6 +33,10 @@ from mp_sim.world import StepEvents, World
 
 STAGE_SETTLE = 2.0
 """Wall seconds between seeing every lockstep stage and the first step."""
+FLOW_STEPS = 20
+"""Steps the sim may run ahead of the recorder (writers keep the last 100 messages)."""
+FLOW_TIMEOUT = 5.0
+"""Wall seconds to wait for a recorder that does not catch up (counted, reported)."""
 RENOTICE = 1.0
 """Wall seconds without every answer after which a step's notice is repeated."""
 
@@ -60,7 +64,8 @@ class SimNode(Node):
             'tracker/step_done and planner/step_done publishers) are there', read_only=True))
         self.declare_parameter('wait_for_subscribers', False, ParameterDescriptor(
             description='Hold the first step until every topic of the sim has a subscriber '
-            '(a recorder), so that a bag misses nothing', read_only=True))
+            '(a recorder), and keep within a few steps of the recorder (recorder/progress), '
+            'so that a bag misses nothing', read_only=True))
         self.declare_parameter('start_timeout', 10.0, ParameterDescriptor(
             description='Wall seconds to hold the first step for controllers and subscribers',
             floating_point_range=float_range(0.0, 600.0), read_only=True))
@@ -115,6 +120,11 @@ class SimNode(Node):
                                                        qos.LOCKSTEP)
                               for topic in (names.TRACKER_STEP_DONE, names.PLANNER_STEP_DONE)]
         self._stages_seen: Optional[float] = None
+        self._recorded_steps = -1  # the last step the recorder wrote
+        self._flow_since: Optional[float] = None
+        self.flow_timeouts = 0
+        self._progress_sub = self.create_subscription(
+            Header, names.RECORDER_PROGRESS, self._on_recorder_progress, qos.LOCKSTEP)
         self._noticed = 0.0
         self._cmd_subs = [self.create_subscription(
             Twist, names.pursuer_topic(i, names.CMD_VEL), partial(self._on_cmd_vel, i),
@@ -235,6 +245,8 @@ class SimNode(Node):
                     f'timeout ({self.lockstep_timeouts} timeouts so far)',
                     throttle_duration_sec=2.0)
                 self._awaiting.clear()
+            if self._behind_recorder(now):
+                return
             if self.world.finished:
                 # Only now: in lockstep every stage has finished the last step, too.
                 self._finish()
@@ -242,6 +254,37 @@ class SimNode(Node):
             if self._rtf() > 0.0 and not self._due(now):
                 return
             self._advance()
+
+    def _on_recorder_progress(self, msg: Header) -> None:
+        steps = round(cv.time_from_msg(msg.stamp) / self.world.dt)
+        self._recorded_steps = max(self._recorded_steps, steps)
+
+    def _behind_recorder(self, now: float) -> bool:
+        """Return whether to wait for the recorder, more than FLOW_STEPS steps behind.
+
+        Writers keep only their last messages (KEEP_LAST): running further ahead of a
+        recorder than that would lose messages from the bag. At the end, the recorder must
+        have written the last step.
+        """
+        if not self.get_parameter('wait_for_subscribers').value or \
+                self._progress_sub.get_publisher_count() == 0:
+            return False
+        limit = 0 if self.world.finished else FLOW_STEPS
+        if self.world.steps - self._recorded_steps <= limit:
+            self._flow_since = None
+            return False
+        if self._flow_since is None:
+            self._flow_since = now
+        if now - self._flow_since < FLOW_TIMEOUT:
+            return True
+        self.flow_timeouts += 1
+        self.get_logger().warn(
+            f'the recorder is {self.world.steps - self._recorded_steps} steps behind after '
+            f'{FLOW_TIMEOUT:g} s ({self.flow_timeouts} times so far): going on',
+            throttle_duration_sec=5.0)
+        self._flow_since = None
+        self._recorded_steps = self.world.steps
+        return False
 
     def _due(self, now: float) -> bool:
         target = (now - self._wall_start) * self._rtf() / self.world.dt
@@ -302,6 +345,7 @@ class SimNode(Node):
         self.get_logger().info(
             f'finished: t={w.t:.2f} s, {len(w.evaders)} targets, {len(w.captured)} captured, '
             f'{len(w.exited)} left S, {self.lockstep_timeouts} lockstep timeouts, '
+            f'{self.flow_timeouts} waits for the recorder timed out, '
             f'{self._rejected} cmd_vel rejected')
 
 
