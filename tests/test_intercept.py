@@ -209,3 +209,42 @@ def test_detour_routes_around_obstacles_and_stays_free():
         assert length >= math.dist(a, b) - 1e-9
         if free.covers(LineString([a, b])):
             assert route == [tuple(b)]
+
+
+def test_detour_keeps_clear_of_other_robots():
+    import itertools
+
+    from shapely.geometry import LineString, Point
+
+    from mp_msgs_py.workspace import free_space
+    from mp_pursuit.detour import DetourPlanner
+    sc = load_scenario('paper')
+    free = free_space(sc.boundary, sc.obstacles, sc.pursuers[0].platform_radius)
+    planner = DetourPlanner(free)
+    rng = np.random.default_rng(5)
+    pts = [p for p in rng.uniform(0.3, 9.7, (40, 2)) if free.contains(Point(*p))]
+    routed = 0
+    for a, b in itertools.islice(itertools.combinations(pts, 2), 60):
+        # A robot in the middle of the straight way, clearance 0.5 m (if not at an end).
+        mid = (0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]))
+        if min(math.dist(mid, a), math.dist(mid, b)) < 0.6:
+            continue
+        route = planner.route(a, b, [(mid[0], mid[1], 0.5)])
+        if route is None:
+            continue
+        routed += 1
+        assert route[-1] == tuple(b)
+        path = [tuple(a), *route]
+        disc = Point(mid).buffer(0.5 - 1e-6, quad_segs=64)
+        for p, q in zip(path, path[1:]):
+            segment = LineString([p, q])
+            assert free.buffer(1e-9).covers(segment)
+            assert not segment.intersects(disc), (a, b, path)
+    assert routed >= 20
+    # A robot already too close: the route may back out, never get closer.
+    start, goal = (2.5, 2.5), (8.0, 8.0)
+    robot = (2.8, 2.8, 0.6)
+    route = planner.route(start, goal, [robot])
+    assert route is not None
+    first = LineString([start, route[0]])
+    assert first.distance(Point(robot[:2])) >= math.dist(start, robot[:2]) - 1e-6

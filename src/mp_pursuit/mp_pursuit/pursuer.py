@@ -173,11 +173,15 @@ class Pursuer:
         return out
 
     def _detour(self, s: UnicycleState, goal) -> tuple[float, float, list]:
-        """Go around obstacles: the shortest route to the goal in C_free."""
+        """Go around obstacles: the shortest route to the goal in C_free, off the robots."""
         if self._detours is None:
             self._detours = DetourPlanner(self._free)
-        route = self._detours.route((s.x, s.y), goal)
+        # Not between two robots either: a gap the platforms cannot pass is no route.
+        need = self.spec.platform_radius + SEPARATION
+        route = self._detours.route((s.x, s.y), goal, [(x, y, need + r)
+                                                        for x, y, r in self.others.values()])
         if route is None:
             return 0.0, 0.0, [(s.x, s.y)]
+        self._goal = route[0]  # what avoidance steers towards, too
         v, w, _ = follow_waypoints(s.x, s.y, s.theta, route, self.limits)
         return v, w, [(s.x, s.y), *route]
