@@ -54,15 +54,23 @@ def bench_coverage(quick: bool) -> None:
     print('2. Time to 1e-3 accuracy, exact vs Monte Carlo (paper radii, random placement)')
     centres = rng.uniform(1, 9, (5, 2))
     radii = np.array([1.5, 1.25, 1, 1, 1])
-    t_exact, exact = timed(lambda: track_coverage(square, centres, radii, 2, tol=1e-3), 5)
     reference = track_coverage(square, centres, radii, 2, tol=1e-7)
     samples = int(math.ceil(reference * (1 - reference) / 1e-6))
-    t_mc, (est, err) = timed(lambda: coverage_monte_carlo(
-        square, centres, radii, 2, samples, np.random.default_rng(1)), 3)
-    print(f'   exact: {t_exact * 1e3:.2f} ms, error {abs(exact - reference):.1e}')
-    print(f'   Monte Carlo: {samples} tracks, {t_mc * 1e3:.1f} ms, error '
-          f'{abs(est - reference):.1e} (std. error {err:.1e})')
-    print(f'   ratio: exact is {t_mc / t_exact:.0f}x faster at equal accuracy')
+    # Side by side, in alternating rounds: the machine's load changes both alike.
+    ratios, exacts, mcs = [], [], []
+    for r in range(3 if quick else 7):
+        t_exact, exact = timed(lambda: track_coverage(square, centres, radii, 2, tol=1e-3), 5)
+        t_mc, (est, err) = timed(lambda r=r: coverage_monte_carlo(
+            square, centres, radii, 2, samples, np.random.default_rng(r)), 1)
+        ratios.append(t_mc / t_exact)
+        exacts.append(t_exact)
+        mcs.append(t_mc)
+    print(f'   exact: median {statistics.median(exacts) * 1e3:.2f} ms, error '
+          f'{abs(exact - reference):.1e}')
+    print(f'   Monte Carlo: {samples} tracks, median {statistics.median(mcs) * 1e3:.1f} ms, '
+          f'error {abs(est - reference):.1e} (std. error {err:.1e})')
+    print(f'   ratio: exact is {statistics.median(ratios):.0f}x faster at equal accuracy '
+          f'(median of {len(ratios)} rounds; {min(ratios):.0f}x to {max(ratios):.0f}x)')
 
 
 def obstacle_field(count: int, rng: np.random.Generator) -> tuple[list, float]:

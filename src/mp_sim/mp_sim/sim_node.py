@@ -3,7 +3,9 @@
 Runs on the wall clock (it *is* the clock of everyone else): free-running at
 ``real_time_factor`` (0 = as fast as possible) or, with ``lockstep``, one step after every
 pursuit controller has answered the last odometry (or ``lockstep_timeout`` wall seconds have
-passed, which is counted and reported).
+passed, which is counted and reported). Each step's messages end with ``sim/step_done``, the
+start of the lockstep chain (see :mod:`mp_msgs_py.lockstep`). When it records
+(``wait_for_subscribers``) it keeps within a few steps of the recorder's progress.
 """
 
 from functools import partial
@@ -32,7 +34,7 @@ from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario
 from mp_sim.world import StepEvents, World
 
 STAGE_SETTLE = 2.0
-"""Wall seconds between seeing every lockstep stage and the first step."""
+"""Wall seconds the graph must stay complete and unchanged before the first step."""
 FLOW_STEPS = 20
 """Steps the sim may run ahead of the recorder (writers keep the last 100 messages)."""
 FLOW_TIMEOUT = 5.0
@@ -119,7 +121,8 @@ class SimNode(Node):
         self._stage_probes = [self.create_subscription(Header, topic, lambda _: None,
                                                        qos.LOCKSTEP)
                               for topic in (names.TRACKER_STEP_DONE, names.PLANNER_STEP_DONE)]
-        self._stages_seen: Optional[float] = None
+        self._stages_seen = 0.0  # since when the graph has been complete and unchanged
+        self._graph_seen: tuple = ()
         self._recorded_steps = -1  # the last step the recorder wrote
         self._flow_since: Optional[float] = None
         self.flow_timeouts = 0
@@ -201,14 +204,20 @@ class SimNode(Node):
             missing.append(f'{expected - len(self._controllers())} of {expected} controllers')
         if self.get_parameter('wait_for_stages').value:
             absent = [p.topic_name for p in self._stage_probes if p.get_publisher_count() == 0]
+            odom = [p.get_subscription_count() for p in self._odom_pubs]
+            graph = (tuple(p.get_subscription_count() for p in self._all_pubs),
+                     tuple(p.get_publisher_count() for p in self._stage_probes),
+                     len(self._controllers()))
             if absent or self._done_pub.get_subscription_count() == 0:
-                self._stages_seen = None
                 missing.append(f'lockstep stages ({", ".join(absent) or names.SIM_STEP_DONE})')
-            elif self._stages_seen is None:
-                self._stages_seen = now
-            if self._stages_seen is not None and now - self._stages_seen < STAGE_SETTLE:
-                # The sim sees the stages; give the stages as long to see each other.
-                missing.append('lockstep stages to settle')
+            elif len(set(odom)) > 1:
+                # Every stage listens to every pursuer's odometry: some are still joining.
+                missing.append(f'the same subscribers on every odom topic (now {odom})')
+            if missing or graph != self._graph_seen:
+                self._graph_seen, self._stages_seen = graph, now
+            if now - self._stages_seen < STAGE_SETTLE:
+                # A lost first notice or odometry would stall the chain: let discovery end.
+                missing.append(f'the graph to stay unchanged for {STAGE_SETTLE:g} s')
         if self.get_parameter('wait_for_subscribers').value:
             idle = [p.topic_name for p in self._all_pubs if p.get_subscription_count() == 0]
             if idle:
