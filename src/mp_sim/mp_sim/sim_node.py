@@ -155,7 +155,7 @@ class SimNode(Node):
         rtf = self._rtf()
         if rtf > 0.0:
             return min(self.world.dt / rtf, 0.01)
-        return 0.001 if self._lockstep() else 0.0
+        return 0.01 if self._lockstep() else 0.0
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         for p in params:
