@@ -12,6 +12,7 @@
 import dataclasses
 import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
 import tempfile
@@ -90,8 +91,12 @@ def run_sim(lockstep: bool) -> float:
     proc = subprocess.run(args, env=env, capture_output=True, text=True, timeout=600)
     wall = time.monotonic() - t
     for h in helpers:
-        h.terminate()
-        h.wait(timeout=10)
+        h.send_signal(signal.SIGINT)
+        try:
+            h.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            h.kill()
+            h.wait(timeout=10)
     assert proc.returncode == 0, proc.stderr
     return 120.0 / wall
 
