@@ -96,7 +96,7 @@ def test_gate_runs_each_step_after_every_message_before_its_notice(ros_context):
 
 
 @pytest.mark.ros
-def test_a_repeated_notice_is_passed_on_and_never_rerun(ros_context):
+def test_a_repeated_notice_is_passed_on_and_a_restart_runs_again(ros_context):
     upstream = Node('upstream', context=ros_context)
     notice = upstream.create_publisher(Header, 'up/step_done', qos.LOCKSTEP)
     stage = Node('stage', context=ros_context)
@@ -111,9 +111,11 @@ def test_a_repeated_notice_is_passed_on_and_never_rerun(ros_context):
     ex.add_node(stage)
     assert spin_until(ex, lambda: notice.get_subscription_count() == 1 and
                       stage.count_subscribers('stage/step_done') == 1, timeout=10.0)
-    for t, expected in ((0.0, 1), (0.0, 2), (0.05, 3), (0.0, 4)):
+    for t, expected in ((0.0, 1), (0.0, 2), (0.05, 3), (0.05, 4), (0.0, 5)):
         notice.publish(step_done(t))
         assert spin_until(ex, lambda n=expected: len(done) == n, timeout=10.0)
-    assert ran == [0.0, 0.05] and done == [0.0, 0.0, 0.05, 0.0]
+    # Repeats of the last step are passed on; an earlier step is a new run (a restarted
+    # sim), which runs again rather than stall the chain.
+    assert ran == [0.0, 0.05, 0.0] and done == [0.0, 0.0, 0.05, 0.05, 0.0]
     upstream.destroy_node()
     stage.destroy_node()

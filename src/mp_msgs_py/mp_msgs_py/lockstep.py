@@ -43,7 +43,7 @@ class StepGate:
     def _on_upstream(self, msg: Header) -> None:
         self._taken += 1
         t = cv.time_from_msg(msg.stamp)
-        if self._last is not None and t <= self._last:
+        if t == self._last:
             # A repeated notice (the sim repeats one nobody answered: a stage further down
             # may have missed ours while still discovering us). Pass it on; never rerun.
             if self._done_pub is not None:
@@ -51,6 +51,9 @@ class StepGate:
             return
         if t in self._steps:
             return
+        if self._last is not None and t < self._last:
+            self._last = None  # time went back: a new run (the sim restarted)
+            self._steps.clear()
         self._steps.append(t)
         self._arm()
 
