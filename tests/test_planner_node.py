@@ -14,6 +14,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Header, Int32, Int32MultiArray, String
+from test_intercept import brute_time, V, W
 from visualization_msgs.msg import MarkerArray
 
 from mp_msgs_py import conversions as cv, names, qos
@@ -22,7 +23,6 @@ from mp_msgs_py.lockstep import step_done
 from mp_msgs_py.scenario import load_scenario
 from mp_msgs_py.workspace import exit_time
 from mp_planner.planner_node import PlannerNode
-from mp_pursuit.intercept import solve, Status
 
 pytestmark = pytest.mark.ros
 
@@ -107,15 +107,16 @@ def track(tid: int, t: float, x0=2.0, y0=8.0, vx=0.2, vy=0.0) -> TrackEstimate:
 
 
 def shortest_interception(sc, tr: TrackEstimate, exclude=()) -> int:
+    """Return the pursuer with the earliest interception, by the independent brute force."""
     horizon = exit_time(sc.boundary, tr.x, tr.y, tr.vx, tr.vy)
-    best = None
+    times = {}
     for i, p in enumerate(sc.pursuers):
-        if i in exclude:
-            continue
-        sol = solve(p.x, p.y, p.theta, p.v_max, p.w_max, tr.x, tr.y, tr.vx, tr.vy, horizon)
-        if sol.status is Status.OK and (best is None or sol.time < best[1]):
-            best = (i, sol.time)
-    return best[0]
+        assert (p.v_max, p.w_max) == (V, W), 'the brute force is written for these bounds'
+        if i not in exclude:
+            times[i] = brute_time(p.x, p.y, p.theta, tr.x, tr.y, tr.vx, tr.vy, horizon)
+    best = min(times, key=times.get)
+    assert math.isfinite(times[best])
+    return best
 
 
 def test_detect_observe_pursue_capture(ros_context):
@@ -193,16 +194,3 @@ def test_two_confirmed_tracks_get_two_pursuers(ros_context):
         assert sorted(m for m in s.mode.values() if m == 'pursue') == ['pursue'] * 2
     finally:
         s.close()
-
-
-def test_interception_ground_truth_is_closer_than_the_others():
-    """The oracle of these tests on its own: the chosen pursuer is the nearest in time."""
-    sc = load_scenario('paper')
-    tr = track(4, 1.5)
-    best = shortest_interception(sc, tr)
-    times = []
-    for p in sc.pursuers:
-        sol = solve(p.x, p.y, p.theta, p.v_max, p.w_max, tr.x, tr.y, tr.vx, tr.vy,
-                    exit_time(sc.boundary, tr.x, tr.y, tr.vx, tr.vy))
-        times.append(sol.time if sol.status is Status.OK else math.inf)
-    assert times[best] == min(times)

@@ -18,10 +18,11 @@ from mp_planner.cspace import c_obstacles, c_target, free_space, hypothesis_regi
 from mp_planner.decomposition import decompose
 
 
-def _workspace(ax, scenario: Scenario) -> None:
+def draw_workspace(ax, scenario: Scenario, obstacle_colour: str = '0.15') -> None:
+    """Draw S and its obstacles, with equal axes in metres just around S."""
     ax.add_patch(PolygonPatch(scenario.boundary, closed=True, fill=False, lw=2, color='k'))
     for obs in scenario.obstacles:
-        ax.add_patch(PolygonPatch(obs, closed=True, color='0.15'))
+        ax.add_patch(PolygonPatch(obs, closed=True, color=obstacle_colour))
     xs, ys = zip(*scenario.boundary)
     ax.set_xlim(min(xs) - 0.3, max(xs) + 0.3)
     ax.set_ylim(min(ys) - 0.3, max(ys) + 0.3)
@@ -39,7 +40,7 @@ def figure_decomposition(scenario: Scenario, track: Sequence[Sequence[float]],
     d = decompose(free, [region])
     fig = Figure(figsize=(7, 7))
     ax = fig.subplots()
-    _workspace(ax, scenario)
+    draw_workspace(ax, scenario)
     for co in c_obstacles(scenario.obstacles, rho):
         ax.add_patch(PolygonPatch(np.asarray(co.exterior.coords), closed=True, color='0.55',
                                   zorder=0))
@@ -114,7 +115,7 @@ def figure_heat_map(scenario: Scenario, moving: int, path: Path, k: Optional[int
     ax = fig.subplots()
     im = ax.pcolormesh(xs, ys, value.reshape(gy.shape), shading='auto', cmap='viridis')
     fig.colorbar(im, ax=ax, label=f'P_S^{k}')
-    _workspace(ax, scenario)
+    draw_workspace(ax, scenario)
     for i, (c, r) in enumerate(zip(centres, radii)):
         if i != moving:
             ax.add_patch(Circle(c, r, fill=False, color='w', lw=1))

@@ -9,11 +9,15 @@ import matplotlib
 from matplotlib.animation import FuncAnimation, PillowWriter
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle, Polygon as PolygonPatch
+from matplotlib.patches import Circle
 import numpy as np
 
 from mp_msgs_py.scenario import Scenario
+from mp_planner.figures import draw_workspace
 from mp_sim.run_data import attribute_detections, detection_events, load_run, RunData
+
+OBSTACLE_COLOUR = '0.3'
+"""Lighter than the planner's figures: the run's paths cross the obstacles' area."""
 
 
 @dataclass
@@ -91,22 +95,11 @@ def summary_text(s: dict) -> str:
     return '\n'.join(lines)
 
 
-def _draw_workspace(ax, scenario: Scenario) -> None:
-    """Draw S and its obstacles, with equal axes just around S."""
-    ax.add_patch(PolygonPatch(scenario.boundary, closed=True, fill=False, lw=2, color='k'))
-    for obs in scenario.obstacles:
-        ax.add_patch(PolygonPatch(obs, closed=True, color='0.3'))
-    xs, ys = zip(*scenario.boundary)
-    ax.set_xlim(min(xs) - 0.3, max(xs) + 0.3)
-    ax.set_ylim(min(ys) - 0.3, max(ys) + 0.3)
-    ax.set_aspect('equal')
-
-
 def draw_run(scenario: Scenario, run: RunData, path: Path) -> None:
     """Draw the run: workspace, obstacles, sensor discs, target tracks, pursuer paths."""
     fig = Figure(figsize=(7, 7))
     ax = fig.subplots()
-    _draw_workspace(ax, scenario)
+    draw_workspace(ax, scenario, obstacle_colour=OBSTACLE_COLOUR)
     colours = matplotlib.colormaps['tab10'](np.arange(len(scenario.pursuers)) % 10)
     for i, spec in enumerate(scenario.pursuers):
         path_i = run.pursuers.get(i)
@@ -133,8 +126,6 @@ def draw_run(scenario: Scenario, run: RunData, path: Path) -> None:
         ax.plot(cap.x, cap.y, 'x', color='k', ms=10, mew=2)
     for _, _, x, y in run.collisions:
         ax.plot(x, y, '*', color='m', ms=12)
-    ax.set_xlabel('x [m]')
-    ax.set_ylabel('y [m]')
     ax.set_title(f'{scenario.name}: {run.end_time:.0f} s')
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -146,7 +137,7 @@ def animate_run(scenario: Scenario, run: RunData, path: Path, frame_step: float 
     fig = Figure(figsize=(5, 5), dpi=70)
     FigureCanvasAgg(fig)
     ax = fig.subplots()
-    _draw_workspace(ax, scenario)
+    draw_workspace(ax, scenario, obstacle_colour=OBSTACLE_COLOUR)
     colours = matplotlib.colormaps['tab10'](np.arange(len(scenario.pursuers)) % 10)
     discs = [ax.add_patch(Circle((p.x, p.y), p.sensor_radius, color=c, alpha=0.2))
              for p, c in zip(scenario.pursuers, colours)]

@@ -6,6 +6,7 @@ the wire. Arrays are indexed by pursuer or target id; times are seconds of sim t
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Iterable
 
 import numpy as np
 
@@ -42,11 +43,20 @@ def _topic_index(topic: str) -> int:
 
 def load_run(bag: Path) -> RunData:
     """Read a run's bag into a :class:`RunData`."""
+    return run_from_messages(messages(Path(bag)))
+
+
+def run_from_messages(items: Iterable[tuple[str, int, object]]) -> RunData:
+    """Return the :class:`RunData` of a run's messages: ``(topic, stamp in ns, message)``.
+
+    The messages of a bag, or those the in-process runner would have published: one
+    reading for both.
+    """
     run = RunData()
     pursuers: dict[int, list] = {}
     targets: dict[int, list] = {}
     dets, tracks = [], []
-    for topic, stamp, msg in messages(Path(bag)):
+    for topic, stamp, msg in items:
         leaf = topic.rsplit('/', 1)[-1]
         if topic.startswith(f'/{names.PURSUER_PREFIX}'):
             i = _topic_index(topic)

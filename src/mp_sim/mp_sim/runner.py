@@ -10,14 +10,14 @@ multi-node system in lockstep then produce the same run, step for step.
 
 from dataclasses import dataclass
 
-import numpy as np
+from std_msgs.msg import String
 
 from mp_msgs_py import conversions as cv, names
 from mp_msgs_py.cadence import Cadence
 from mp_msgs_py.scenario import Scenario
 from mp_planner.coordinator import Coordinator
 from mp_pursuit.pursuer import Pursuer, PursuitConfig
-from mp_sim.run_data import RunData
+from mp_sim.run_data import run_from_messages, RunData
 from mp_sim.world import StepEvents, World
 from mp_tracker.tracker import CONFIRMED, PARTIAL, TENTATIVE, Tracker, TrackerConfig
 
@@ -47,36 +47,54 @@ def run_in_process(scenario: Scenario, config: RunnerConfig = RunnerConfig()) ->
                               config.planner_track_timeout)
     pursuers = [Pursuer(p, scenario.boundary, scenario.obstacles, config.pursuit)
                 for p in scenario.pursuers]
-    rec = _Recorder(n)
+    wire: list[tuple[str, int, object]] = []  # what a recorder would have written
+
+    def send(topic: str, t: float, msg):
+        wire.append((topic if topic.startswith('/') else f'/{topic}', round(t * 1e9), msg))
+        return msg
+    modes = dict.fromkeys(range(n), 'detect')
+    for i, mode in modes.items():
+        send(names.pursuer_topic(i, names.MODE), 0.0, String(data=mode))
     pending = []
     events = StepEvents(world.t)
     while True:
         t = _wire_time(world.t)
         # sim: the state and what happened in the step that ended now.
-        odom = [cv.state_from_odometry(cv.odometry_from_state(s, world.t,
-                                                              names.pursuer_base_frame(i)))
+        send(names.CLOCK, t, cv.clock_msg(world.t))
+        odom = [cv.state_from_odometry(send(names.pursuer_topic(i, names.ODOM), t,
+                                            cv.odometry_from_state(
+                                                s, world.t, names.pursuer_base_frame(i))))
                 for i, s in enumerate(world.pursuer_states())]
-        dets = [cv.detection_from_msg(cv.detection_to_msg(d.detection), d.detection.sensor)
-                for d in events.detections]
-        rec.sim(t, odom, world.target_states(), dets, events)
+        for target in world.target_states():
+            send(names.GROUND_TRUTH_TARGETS, t, cv.target_to_msg(target))
+        dets = [cv.detection_from_msg(send(names.pursuer_topic(d.detection.sensor,
+                                                               names.DETECTIONS), t,
+                                           cv.detection_to_msg(d.detection)),
+                                      d.detection.sensor) for d in events.detections]
+        for target in events.exits:
+            send(names.TARGET_EXITS, t, cv.target_to_msg(target))
+        for cap, target in events.captures:
+            send(names.pursuer_topic(cap.pursuer, names.CAPTURES), t,
+                 cv.capture_to_msg(cap, target))
+        for col in events.collisions:
+            send(names.pursuer_topic(col.pursuer, names.COLLISIONS), t,
+                 cv.collision_to_msg(col))
         # tracker
         pending += dets
+        published, counts = [], None
         if tracker_cadence.due(t):
             ready = [d for d in pending if d.stamp <= t + 1e-9]
             pending = [d for d in pending if d.stamp > t + 1e-9]
             tracker.process(ready)
             tracker.prune(t)
-            published = []
-            for status in (PARTIAL, CONFIRMED):
+            for status, topic in ((PARTIAL, names.TRACKS_PARTIAL),
+                                  (CONFIRMED, names.TRACKS_CONFIRMED)):
                 for track in tracker.by_status(status):
-                    est = cv.track_from_msg(cv.track_to_msg(track.estimate(t)))
-                    published.append((est, status == CONFIRMED))
+                    msg = send(topic, t, cv.track_to_msg(track.estimate(t)))
+                    published.append((cv.track_from_msg(msg), status == CONFIRMED))
             counts = cv.events_from_msg(cv.events_to_msg({
                 tr.track_id: tr.event_count() for tr in tracker.tracks.values()
                 if tracker.status(tr) != TENTATIVE}))
-            rec.tracks(published)
-        else:
-            published, counts = [], None
         # planner
         for i, (_, s) in enumerate(odom):
             coordinator.set_pose(i, s)
@@ -87,6 +105,11 @@ def run_in_process(scenario: Scenario, config: RunnerConfig = RunnerConfig()) ->
         if counts is not None:
             coordinator.set_events(counts)
         decision = coordinator.replan(t) if coordinator.due(t) else None
+        if decision is not None:
+            for i, mode in decision.modes.items():
+                if modes[i] != mode:
+                    modes[i] = mode
+                    send(names.pursuer_topic(i, names.MODE), t, String(data=mode))
         # pursuits
         commands = []
         for i, p in enumerate(pursuers):
@@ -100,58 +123,10 @@ def run_in_process(scenario: Scenario, config: RunnerConfig = RunnerConfig()) ->
                 if i in decision.plans:
                     p.set_plan(*cv.path_from_msg(cv.path_to_msg(t, decision.plans[i])))
                 p.target = decision.targets[i]
-                rec.mode(t, i, decision.modes[i])
             stamp, s = odom[i]
             cmd = p.command(t, stamp, s)
             commands.append(cv.twist_from_msg(cv.twist_to_msg(cmd.v, cmd.w)))
         if world.finished:
             break
         events = world.step([c[0] for c in commands], [c[1] for c in commands])
-    rec.run.end_time = t
-    return rec.finish()
-
-
-class _Recorder:
-    """Builds the :class:`RunData` a bag of the same run would give."""
-
-    def __init__(self, n: int):
-        self.run = RunData()
-        self._pursuers: dict[int, list] = {i: [] for i in range(n)}
-        self._targets: dict[int, list] = {}
-        self._dets: list = []
-        self._tracks: list = []
-        self._modes = dict.fromkeys(range(n), 'detect')
-        self.run.modes = [(0.0, i, 'detect') for i in range(n)]
-
-    def sim(self, t: float, odom, targets, dets, events: StepEvents) -> None:
-        for i, (stamp, s) in enumerate(odom):
-            self._pursuers[i].append((stamp, s.x, s.y, s.theta, s.v, s.w))
-        for s in targets:
-            self._targets.setdefault(s.target_id, []).append((s.stamp, s.x, s.y, s.vx, s.vy))
-        self._dets += [(d.stamp, d.sensor, d.x, d.y) for d in dets]
-        self.run.captures += [cv.capture_from_msg(cv.capture_to_msg(c, tg), c.pursuer)
-                              for c, tg in events.captures]
-        self.run.exits += [cv.target_from_msg(cv.target_to_msg(tg)) for tg in events.exits]
-        self.run.collisions += [(c.stamp, c.pursuer, c.x, c.y) for c in events.collisions]
-
-    def tracks(self, published) -> None:
-        for est, confirmed in published:
-            self._tracks.append((est.stamp, est.track_id, est.x, est.y, est.vx, est.vy,
-                                 float(confirmed)))
-            if confirmed:
-                self.run.confirmed.setdefault(est.track_id, (est.stamp, est.x, est.y))
-
-    def mode(self, t: float, i: int, mode: str) -> None:
-        if self._modes[i] != mode:
-            self._modes[i] = mode
-            self.run.modes.append((t, i, mode))
-
-    def finish(self) -> RunData:
-        run = self.run
-        run.pursuers = {i: np.array(v) for i, v in self._pursuers.items()}
-        run.targets = {i: np.array(v) for i, v in sorted(self._targets.items())}
-        if self._dets:
-            run.detections = np.array(sorted(self._dets))
-        if self._tracks:
-            run.tracks = np.array(sorted(self._tracks))
-        return run
+    return run_from_messages(wire)

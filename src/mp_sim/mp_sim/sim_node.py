@@ -123,6 +123,7 @@ class SimNode(Node):
                               for topic in (names.TRACKER_STEP_DONE, names.PLANNER_STEP_DONE)]
         self._stages_seen = 0.0  # since when the graph has been complete and unchanged
         self._graph_seen: tuple = ()
+        self._recording = self.get_parameter('wait_for_subscribers').value  # read-only
         self._recorded_steps = -1  # the last step the recorder wrote
         self._flow_since: Optional[float] = None
         self.flow_timeouts = 0
@@ -218,7 +219,7 @@ class SimNode(Node):
             if now - self._stages_seen < STAGE_SETTLE:
                 # A lost first notice or odometry would stall the chain: let discovery end.
                 missing.append(f'the graph to stay unchanged for {STAGE_SETTLE:g} s')
-        if self.get_parameter('wait_for_subscribers').value:
+        if self._recording:
             idle = [p.topic_name for p in self._all_pubs if p.get_subscription_count() == 0]
             if idle:
                 missing.append(f'subscribers on {len(idle)} topics (first: {idle[0]})')
@@ -275,7 +276,7 @@ class SimNode(Node):
         recorder than that would lose messages from the bag. At the end, the recorder must
         have written the last step.
         """
-        if not self.get_parameter('wait_for_subscribers').value or \
+        if not self._recording or \
                 self._progress_sub.get_publisher_count() == 0:
             return False
         limit = 0 if self.world.finished else FLOW_STEPS
