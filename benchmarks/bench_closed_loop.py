@@ -15,10 +15,10 @@ import dataclasses
 import statistics
 import time
 
+from mp_bringup.run_data import attribute_detections
+from mp_bringup.runner import run_in_process
 from mp_msgs_py.scenario import load_scenario
 from mp_planner import coordinator
-from mp_sim.run_data import attribute_detections
-from mp_sim.runner import run_in_process
 
 
 def main() -> None:

@@ -209,9 +209,9 @@ def bench_run_replans() -> None:
     import statistics
     import time
 
+    from mp_bringup.runner import run_in_process
     from mp_planner import coordinator
     from mp_planner.replan import CellCache
-    from mp_sim.runner import run_in_process
     print("6. The planner's replans over the default run (in-process runner, same run)")
     sc = load_scenario('paper')
     plain = coordinator.Coordinator.replan

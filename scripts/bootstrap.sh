@@ -6,7 +6,7 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="$root/.venv"
 python="${PYTHON:-python3}"
-packages=(mp_msgs_py mp_sim mp_tracker mp_planner mp_pursuit)
+packages=(mp_msgs_py mp_sim mp_tracker mp_pursuit mp_planner mp_bringup)
 
 stamp_of() {
   (cd "$root" && cat requirements.txt src/*/setup.py src/*/setup.cfg src/*/package.xml) \

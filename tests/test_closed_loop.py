@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 import yaml
 
+from mp_bringup.bag import summarize
+from mp_bringup.run_data import attribute_detections, detection_events, load_run, RunData
+from mp_bringup.runner import run_in_process
 from mp_msgs_py import names
 from mp_msgs_py.scenario import load_scenario, scenario_path
-from mp_sim.bag import summarize
-from mp_sim.run_data import attribute_detections, detection_events, load_run, RunData
-from mp_sim.runner import run_in_process
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

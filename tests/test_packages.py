@@ -9,10 +9,10 @@ import xml.etree.ElementTree as ET
 from conftest import BIN, ROOT
 import pytest
 
-PACKAGES = ['mp_msgs_py', 'mp_sim', 'mp_tracker', 'mp_planner', 'mp_pursuit']
+PACKAGES = ['mp_msgs_py', 'mp_sim', 'mp_tracker', 'mp_planner', 'mp_pursuit', 'mp_bringup']
 # Console scripts that print usage with --help (the nodes start instead; see node tests).
-CLI_TOOLS = {'mp_msgs_py': ['check_scenario'], 'mp_sim': ['marco_polo', 'bag_summary']}
-NODES = {'mp_sim': ['sim', 'recorder']}
+CLI_TOOLS = {'mp_msgs_py': ['check_scenario'], 'mp_bringup': ['marco_polo', 'bag_summary']}
+NODES = {'mp_sim': ['sim'], 'mp_bringup': ['recorder']}
 
 
 def entry_points(package: str) -> list[str]:
@@ -67,7 +67,7 @@ def test_colcon_builds_the_workspace(tmp_path):
     proc = subprocess.run([str(colcon), 'build', '--base-paths', 'src'], cwd=ws,
                           capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert 'Summary: 5 packages finished' in proc.stdout
+    assert 'Summary: 6 packages finished' in proc.stdout
     install = ws / 'install'
     for package in PACKAGES:
         share = install / package / 'share'
@@ -102,7 +102,7 @@ def test_requirements_pin_every_dependency():
 def test_ros_free_cores_do_not_import_rclpy():
     cores = ['mp_msgs_py/domain.py', 'mp_msgs_py/scenario.py', 'mp_sim/kinematics.py',
              'mp_sim/evaders.py', 'mp_sim/sensing.py', 'mp_sim/collision.py', 'mp_sim/world.py',
-             'mp_sim/run_data.py', 'mp_sim/report.py', 'mp_sim/bag.py']
+             'mp_bringup/run_data.py', 'mp_bringup/report.py', 'mp_bringup/bag.py']
     for rel in cores:
         pkg = rel.split('/')[0]
         text = (ROOT / 'src' / pkg / rel).read_text()

@@ -15,10 +15,10 @@ from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 import pytest
 
+from mp_bringup.bag import summarize
+from mp_bringup.launcher import NodeSpec, prepare_output, run
+from mp_bringup.run_data import load_run
 from mp_msgs_py.scenario import load_scenario
-from mp_sim.bag import summarize
-from mp_sim.launcher import NodeSpec, prepare_output, run
-from mp_sim.run_data import load_run
 from mp_sim.world import World
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

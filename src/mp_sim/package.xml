@@ -3,16 +3,12 @@
 <package format="3">
   <name>mp_sim</name>
   <version>0.1.0</version>
-  <description>Marco Polo simulator: unicycle pursuers, straight-line evaders, disc sensors, captures, the simulation clock, bag recording and the system launcher.</description>
+  <description>Marco Polo simulator: unicycle pursuers, straight-line evaders, disc sensors, captures, captures and the simulation clock.</description>
   <maintainer email="marco-polo@example.com">Marco Polo team</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>mp_msgs_py</exec_depend>
-  <!-- the in-process runner and the launcher run the other packages' cores and nodes -->
-  <exec_depend>mp_tracker</exec_depend>
-  <exec_depend>mp_planner</exec_depend>
-  <exec_depend>mp_pursuit</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
@@ -20,9 +16,6 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-shapely</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <!-- rosbags (PyPI): the recorder writes bags without rosbag2_py -->
-  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

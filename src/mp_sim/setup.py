@@ -19,15 +19,12 @@ setup(
     maintainer_email='marco-polo@example.com',
     description=(
         'Marco Polo simulator: unicycle pursuers, straight-line evaders, disc sensors, '
-        'captures, the simulation clock, bag recording and the system launcher.'
+        'captures and the simulation clock.'
     ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'sim = mp_sim.sim_node:main',
-            'recorder = mp_sim.recorder_node:main',
-            'bag_summary = mp_sim.bag_summary:main',
-            'marco_polo = mp_sim.launcher:main',
         ],
     },
 )

@@ -20,9 +20,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Header
 
+from mp_bringup.bag import BagWriter, offered_qos
 from mp_msgs_py import names, qos
 from mp_msgs_py.nodes import float_range, run
-from mp_sim.bag import BagWriter, offered_qos
 
 
 def message_class(type_name: str) -> type:
@@ -104,7 +104,7 @@ class RecorderNode(Node):
             self.bag.close()
             total = sum(self.bag.counts.values())
             # The context may be shut down already (signal): log without /rosout.
-            rclpy.logging.get_logger('mp_sim.bag').info(
+            rclpy.logging.get_logger('mp_bringup.bag').info(
                 f'closed {self.bag.path}: {total} messages on {len(self.bag.counts)} topics')
 
 

@@ -10,8 +10,8 @@ from typing import Optional
 
 import numpy as np
 
-from mp_sim.bag import summarize
-from mp_sim.run_data import load_run
+from mp_bringup.bag import summarize
+from mp_bringup.run_data import load_run
 
 
 def export_npz(bag: Path, path: Path) -> None:

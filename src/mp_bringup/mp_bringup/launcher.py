@@ -244,8 +244,8 @@ def main(argv: Optional[list[str]] = None) -> int:
         print(f'marco_polo: error: {exc}', file=sys.stderr)
         return 2
     if args.in_process:
-        from mp_sim.report import write_report
-        from mp_sim.runner import run_in_process
+        from mp_bringup.report import write_report
+        from mp_bringup.runner import run_in_process
         print(f'marco_polo: {scenario.name}: in-process runner -> {output}')
         try:
             run_data = run_in_process(scenario)
@@ -262,7 +262,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     print(f'marco_polo: {scenario.name}: {", ".join(s.name for s in specs)} -> {output}')
     status = run(specs, output, time_limit=args.time_limit)
     if status == 0 and bag is not None:
-        from mp_sim.report import write_report
+        from mp_bringup.report import write_report
         report = write_report(scenario, bag, output, args.animation)
         print(report.text)
     print(f'marco_polo: {"run completed" if status == 0 else "run failed"} (exit {status})')

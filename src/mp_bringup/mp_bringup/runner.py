@@ -12,12 +12,12 @@ from dataclasses import dataclass
 
 from std_msgs.msg import String
 
+from mp_bringup.run_data import run_from_messages, RunData
 from mp_msgs_py import conversions as cv, names
 from mp_msgs_py.cadence import Cadence
 from mp_msgs_py.scenario import Scenario
 from mp_planner.coordinator import Coordinator
 from mp_pursuit.pursuer import Pursuer, PursuitConfig
-from mp_sim.run_data import run_from_messages, RunData
 from mp_sim.world import StepEvents, World
 from mp_tracker.tracker import CONFIRMED, PARTIAL, TENTATIVE, Tracker, TrackerConfig
 

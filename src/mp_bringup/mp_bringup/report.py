@@ -12,9 +12,9 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 import numpy as np
 
+from mp_bringup.run_data import attribute_detections, detection_events, load_run, RunData
 from mp_msgs_py.scenario import Scenario
 from mp_planner.figures import draw_workspace
-from mp_sim.run_data import attribute_detections, detection_events, load_run, RunData
 
 OBSTACLE_COLOUR = '0.3'
 """Lighter than the planner's figures: the run's paths cross the obstacles' area."""

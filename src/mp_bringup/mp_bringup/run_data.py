@@ -10,8 +10,8 @@ from typing import Iterable
 
 import numpy as np
 
+from mp_bringup.bag import messages
 from mp_msgs_py import conversions as cv, names
-from mp_sim.bag import messages
 
 
 @dataclass

@@ -1,0 +1,1 @@
+"""Marco Polo bringup: what composes the stages (launcher, runner, recorder, reports)."""
