@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>mp_msgs_py</exec_depend>
   <!-- the in-process runner composes every stage; the launcher starts their nodes -->
   <exec_depend>mp_sim</exec_depend>
@@ -15,12 +16,7 @@
   <exec_depend>mp_planner</exec_depend>
   <exec_depend>mp_pursuit</exec_depend>
   <exec_depend>std_msgs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>nav_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-shapely</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- rosbags (PyPI): the recorder writes bags without rosbag2_py -->
   <exec_depend>python3-rosbags-pip</exec_depend>
