@@ -6,6 +6,8 @@ bag) is one line on stderr and exit code 2, and the node is destroyed and the co
 shut down whatever happened.
 """
 
+import ast
+import re
 import signal
 import sys
 import threading
@@ -14,7 +16,13 @@ from typing import Callable, Optional, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange
 import rclpy
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterUninitializedException,
+)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -26,7 +34,12 @@ class ConfigurationError(ValueError):
     """A node was started with parameters or remappings that cannot work (says which)."""
 
 
-USER_ERRORS = (ScenarioError, ConfigurationError, FileExistsError)
+PARAMETER_ERRORS = (InvalidParameterValueException, InvalidParameterTypeException,
+                    ParameterUninitializedException)
+"""What rclpy raises for a parameter given a value out of its range, of the wrong type, or
+none at all (``--ros-args -p name:=value`` and parameter files)."""
+
+USER_ERRORS = (ScenarioError, ConfigurationError, FileExistsError) + PARAMETER_ERRORS
 """Errors that come from the user's input: reported in one line, exit code 2."""
 
 
@@ -52,12 +65,27 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
     that a recorder stopped right after the last publisher loses nothing.
     """
     stop = threading.Event()
+    # rcl logs its own line about arguments it cannot parse; the one line below says it.
+    rcl_level = rclpy.logging.get_logger_level('rcl')
+    rclpy.logging.set_logger_level('rcl', rclpy.logging.LoggingSeverity.FATAL)
+    try:
+        if drain is not None:
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        else:
+            rclpy.init(args=args)
+    except (_rclpy.UnknownROSArgsError, _rclpy.RCLError) as exc:
+        message = ros_args_error(exc)
+        if message is None:
+            raise
+        print(f'{name}: error: {message}', file=sys.stderr)
+        return 2
+    finally:
+        if not any(str(a).startswith('--log-level') for a in (sys.argv if args is None
+                                                               else args)):
+            rclpy.logging.set_logger_level('rcl', rcl_level)
     if drain is not None:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
-    else:
-        rclpy.init(args=args)
     node = None
     try:
         node = make()
@@ -71,7 +99,7 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
         if drain is not None and stop.is_set():
             _drain(executor, lambda: drain(node))
     except USER_ERRORS as exc:
-        print(f'{name}: error: {exc}', file=sys.stderr)
+        print(f'{name}: error: {user_error(exc)}', file=sys.stderr)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -82,6 +110,73 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+_TYPE_NAMES = {
+    'BOOL': 'a bool', 'INTEGER': 'an integer', 'DOUBLE': 'a double', 'STRING': 'a string',
+    'BYTE_ARRAY': 'a byte array', 'BOOL_ARRAY': 'a bool array',
+    'INTEGER_ARRAY': 'an integer array', 'DOUBLE_ARRAY': 'a double array',
+    'STRING_ARRAY': 'a string array', 'NOT_SET': 'no value'}
+# The texts of rclpy 7 (Jazzy): rclpy.exceptions and Node._apply_*_range.
+_WRONG_TYPE = re.compile(r"Trying to set parameter '(?P<name>[^']*)' to '(?P<value>.*)' of "
+                         r"type '(?P<got>\w+)', expecting type '(?P<want>\w+)'")
+_BAD_VALUE = re.compile(r'Invalid parameter value \((?P<value>.*)\) for parameter\. '
+                        r'Reason: (?P<reason>.*): (?P<name>[^:\s]+)$', re.DOTALL)
+_OUT_OF_RANGE = re.compile(r'out of range\.? Min: (?P<lo>[^,]+), Max: (?P<hi>[^,]+), value')
+_UNINITIALIZED = re.compile(r"The parameter '(?P<name>[^']*)' is not initialized")
+_OPEN_END = 1e300
+"""A range end at least this large is open (a descriptor cannot say "unbounded")."""
+
+
+def _number(text: str) -> tuple[float, str]:
+    value = float(text)
+    return value, (str(int(value)) if value.is_integer() and abs(value) < 1e15 else f'{value:g}')
+
+
+def user_error(exc: Exception) -> str:
+    """Return the one-line message of a user error: for a parameter, which one and why."""
+    text = str(exc)
+    if isinstance(exc, InvalidParameterTypeException):
+        m = _WRONG_TYPE.match(text)
+        if m:
+            got, want = m['got'], m['want']
+            value = repr(m['value']) if got == 'STRING' else m['value']
+            hint = f' (write {value}.0)' if (got, want) == ('INTEGER', 'DOUBLE') else ''
+            return (f"parameter {m['name']}: {value} is {_TYPE_NAMES.get(got, got)}, expected "
+                    f'{_TYPE_NAMES.get(want, want)}{hint}')
+    elif isinstance(exc, InvalidParameterValueException):
+        m = _BAD_VALUE.match(text)
+        if m:
+            name, value, reason = m['name'], m['value'], m['reason']
+            r = _OUT_OF_RANGE.search(reason)
+            if r:
+                (lo, lo_text), (hi, hi_text) = _number(r['lo']), _number(r['hi'])
+                if hi >= _OPEN_END or hi >= 2**62:
+                    return f'parameter {name}: {value} is out of range (must be >= {lo_text})'
+                if lo <= -_OPEN_END or lo <= -2**62:
+                    return f'parameter {name}: {value} is out of range (must be <= {hi_text})'
+                return f'parameter {name}: {value} is out of range [{lo_text}, {hi_text}]'
+            return f'parameter {name}: {value} is refused: {reason}'
+    elif isinstance(exc, ParameterUninitializedException):
+        m = _UNINITIALIZED.match(text)
+        if m:
+            return f"parameter {m['name']}: required, and no value was given"
+    return ' '.join(text.split())
+
+
+def ros_args_error(exc: Exception) -> Optional[str]:
+    """Return the one-line message of unusable ``--ros-args``, or None for another failure."""
+    if isinstance(exc, _rclpy.UnknownROSArgsError):
+        try:
+            unknown = ' '.join(ast.literal_eval(str(exc)))
+        except (ValueError, SyntaxError, TypeError):
+            unknown = str(exc)
+        return f'unknown ROS arguments: {unknown}'
+    text = str(exc)
+    m = re.search(r"(Couldn't parse .*?)(?:, at /|$)", text, re.DOTALL)
+    if m is None:
+        return None
+    return '--ros-args: ' + ' '.join(m[1].split())
 
 
 DRAIN_QUIET = 0.5

@@ -1,0 +1,80 @@
+"""The node executables on bad input: one line on stderr naming what and why, exit code 2."""
+
+import subprocess
+
+from conftest import BIN, subprocess_env
+import pytest
+import yaml
+
+from mp_msgs_py.scenario import scenario_path
+
+pytestmark = pytest.mark.ros
+
+# (executable, --ros-args, the line expected on stderr). The ranges and types are the nodes'
+# parameter descriptors as their sources declare them.
+BAD_PARAMETERS = [
+    ('sim', ['-p', 'real_time_factor:=-1.0'],
+     'sim: error: parameter real_time_factor: -1.0 is out of range [0, 1000]'),
+    ('sim', ['-p', 'marker_rate:=abc'],
+     "sim: error: parameter marker_rate: 'abc' is a string, expected a double"),
+    ('sim', ['-p', 'real_time_factor:=2'],
+     'sim: error: parameter real_time_factor: 2 is an integer, expected a double '
+     '(write 2.0)'),
+    ('tracker', ['-p', 'lockstep:=3'],
+     'tracker: error: parameter lockstep: 3 is an integer, expected a bool'),
+    ('planner', ['-p', 'replan_rate:=1000.0'],
+     'planner: error: parameter replan_rate: 1000.0 is out of range [0.01, 100]'),
+    ('planner', ['-p', 'hypothesis_events:=0'],
+     'planner: error: parameter hypothesis_events: 0 is out of range [1, 100]'),
+    ('pursuit', ['-p', 'pursuer:=-5'],
+     'pursuit: error: parameter pursuer: -5 is out of range [-1, 1000]'),
+    ('pursuit', ['-p', 'control_rate:=fast'],
+     "pursuit: error: parameter control_rate: 'fast' is a string, expected a double"),
+    ('recorder', ['-p', 'discovery_period:=0.0'],
+     'recorder: error: parameter discovery_period: 0.0 is out of range [0.01, 10]'),
+]
+
+BAD_ROS_ARGS = [
+    (['-p', 'real_time_factor'],
+     "sim: error: --ros-args: Couldn't parse parameter override rule: '-p real_time_factor'"),
+    (['--params-file', '/nonexistent/params.yaml'],
+     "sim: error: --ros-args: Couldn't parse params file: "
+     "'--params-file /nonexistent/params.yaml'"),
+    (['--no-such-flag'], 'sim: error: unknown ROS arguments: --no-such-flag'),
+]
+
+
+def run_node(exe: str, ros_args: list[str], tmp_path, domain: int,
+             cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run([str(BIN / exe), '--ros-args', *ros_args], capture_output=True,
+                          text=True, timeout=60, env=subprocess_env(domain, tmp_path), cwd=cwd)
+
+
+@pytest.mark.parametrize('exe, args, expected', BAD_PARAMETERS,
+                         ids=[f'{e}-{a[1]}' for e, a, _ in BAD_PARAMETERS])
+def test_bad_parameter_is_one_line_and_exit_2(exe, args, expected, tmp_path, ros_domain):
+    # The recorder runs in tmp_path: with a good parameter it would create its bag there.
+    proc = run_node(exe, args, tmp_path, ros_domain, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.splitlines() == [expected]
+    assert proc.stdout == ''
+
+
+@pytest.mark.parametrize('args, expected', BAD_ROS_ARGS, ids=[a[0] for a, _ in BAD_ROS_ARGS])
+def test_unusable_ros_args_are_one_line_and_exit_2(args, expected, tmp_path, ros_domain):
+    proc = run_node('sim', args, tmp_path, ros_domain)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(expected), proc.stderr
+
+
+def test_a_good_parameter_is_taken(tmp_path, ros_domain):
+    """The control: the same parameters with good values run the node to its end."""
+    scenario = tmp_path / 'short.yaml'
+    tree = yaml.safe_load(scenario_path('paper').read_text())
+    tree['simulation']['duration'] = 1.0
+    scenario.write_text(yaml.safe_dump(tree))
+    proc = run_node('sim', ['-p', f'scenario:={scenario}', '-p', 'real_time_factor:=0.0',
+                            '-p', 'marker_rate:=2.0'], tmp_path, ros_domain)
+    assert proc.returncode == 0, proc.stderr
+    assert 'error' not in proc.stderr
