@@ -5,8 +5,9 @@ type hash, so ``ros2 bag info``/``play``, Foxglove and other readers open them.
 """
 
 from dataclasses import dataclass
+from io import BytesIO
 from pathlib import Path
-from typing import Iterator, Optional
+from typing import Iterator, Optional, Sequence
 
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import (
@@ -19,18 +20,60 @@ from rosbags.interfaces import (
     QosTime,
 )
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import Channel, McapWriter, write_channel, write_string
 from rosbags.typesys import get_typestore, Stores
 
 _STORAGE = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
-_ZERO = QosTime(0, 0)
+INFINITE_NS = 2**63 - 1
+"""rmw's infinite duration (deadline, lifespan, lease), in nanoseconds."""
 
 
-def offered_qos(reliable: bool, transient_local: bool, depth: int) -> Qos:
-    """Return the QoS a topic was offered with, as the bag's metadata records it."""
-    return Qos(QosHistory.KEEP_LAST, depth,
-               QosReliability.RELIABLE if reliable else QosReliability.BEST_EFFORT,
-               QosDurability.TRANSIENT_LOCAL if transient_local else QosDurability.VOLATILE,
-               _ZERO, _ZERO, QosLiveliness.AUTOMATIC, _ZERO, False)
+def _qos_time(ns: Optional[int]) -> QosTime:
+    sec, nsec = divmod(INFINITE_NS if ns is None else int(ns), 10**9)
+    return QosTime(sec, nsec)
+
+
+def offered_qos(reliability: str, durability: str, history: str = 'unknown', depth: int = 0,
+                deadline_ns: Optional[int] = None, lifespan_ns: Optional[int] = None,
+                liveliness: str = 'automatic', lease_ns: Optional[int] = None,
+                avoid_ros_namespace_conventions: bool = False) -> Qos:
+    """Return one publisher's offered QoS, as a bag's metadata records it.
+
+    Policies by their rmw names (``reliable``, ``best_effort``, ``transient_local``,
+    ``volatile``, ``keep_last``, ``keep_all``, ``unknown``, ...), durations in nanoseconds
+    (None: infinite). DDS discovery does not carry a writer's history and depth: what a
+    recorder sees of another process's publisher is ``unknown`` and 0 (as in rosbag2's bags).
+    """
+    return Qos(QosHistory[history.upper()], int(depth), QosReliability[reliability.upper()],
+               QosDurability[durability.upper()], _qos_time(deadline_ns),
+               _qos_time(lifespan_ns), QosLiveliness[liveliness.upper()], _qos_time(lease_ns),
+               bool(avoid_ros_namespace_conventions))
+
+
+class _McapStorage(McapWriter):
+    """rosbags' MCAP storage with each channel's metadata as rosbag2_storage_mcap writes it.
+
+    rosbag2 (``MCAPStorage::create_topic``) gives a channel two metadata entries,
+    ``offered_qos_profiles`` (the YAML list of the publishers' offered QoS) and
+    ``topic_type_hash`` (RIHS01); rosbags writes only the first. Built on rosbags 0.11.9's
+    MCAP record writers (requirements.txt pins it).
+    """
+
+    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
+        metadata = BytesIO()
+        for key, value in (('offered_qos_profiles', offered_qos_profiles),
+                           ('topic_type_hash', connection.digest)):
+            write_string(metadata, key)
+            write_string(metadata, value)
+        self.channels.append(Channel(connection.id, connection.msgtype, connection.topic,
+                                     connection.ext.serialization_format,
+                                     metadata.getvalue()))
+        self.channel_stats[connection.id] = 0
+        write_channel(self.chunk.bio, self.channels[-1], self.schemas)
+
+
+class _Writer(Writer):
+    STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: _McapStorage}
 
 
 class BagWriter:
@@ -44,7 +87,7 @@ class BagWriter:
             raise FileExistsError(f'{self.path} exists: a bag is never overwritten')
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._typestore = get_typestore(Stores.ROS2_JAZZY)
-        self._writer = Writer(self.path, version=9, storage_plugin=_STORAGE[storage])
+        self._writer = _Writer(self.path, version=9, storage_plugin=_STORAGE[storage])
         self._writer.open()
         self._connections: dict[str, Connection] = {}
         self.counts: dict[str, int] = {}
@@ -54,11 +97,25 @@ class BagWriter:
         """Return whether the type's definition is known (only those can be recorded)."""
         return msgtype in self._typestore.fielddefs
 
-    def add_topic(self, topic: str, msgtype: str, qos: Optional[Qos] = None) -> None:
-        """Declare a topic before writing to it."""
+    def type_hash(self, msgtype: str) -> str:
+        """Return the RIHS01 hash of the definition the bag stores for ``msgtype``."""
+        return self._typestore.hash_rihs01(msgtype)
+
+    def add_topic(self, topic: str, msgtype: str, offered: Sequence[Qos] = (),
+                  type_hash: Optional[str] = None) -> None:
+        """Declare a topic before writing to it.
+
+        ``offered``: the offered QoS of each of its publishers. ``type_hash``: the RIHS01
+        hash its publishers report; a hash other than that of the definition this bag would
+        store (another version of the type) raises ``ValueError``, as the messages could
+        not be decoded with it.
+        """
+        known = self.type_hash(msgtype)
+        if type_hash is not None and type_hash != known:
+            raise ValueError(f'{topic}: {msgtype} is published with type hash {type_hash}, '
+                             f'the known definition has {known}')
         self._connections[topic] = self._writer.add_connection(
-            topic, msgtype, typestore=self._typestore,
-            offered_qos_profiles=[qos] if qos is not None else [])
+            topic, msgtype, typestore=self._typestore, offered_qos_profiles=list(offered))
         self.counts[topic] = 0
 
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:

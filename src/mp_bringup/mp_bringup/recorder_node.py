@@ -3,6 +3,13 @@
 Topics are discovered as they appear; each is subscribed raw (CDR bytes, no decode) with a
 QoS that matches its publishers (reliable and transient-local only if all of them are, so
 latched messages are caught). Ctrl-C or SIGTERM closes the bag properly.
+
+As ``ros2 bag record`` does, the bag keeps for each topic the offered QoS of every publisher
+found when it was subscribed, and the RIHS01 type hash they report (a topic published with
+another version of its type than the one the bag can describe is not recorded). DDS
+discovery carries no writer's history and depth (rclpy reports ``UNKNOWN`` and 0); for the
+topics of the Marco Polo contract they are taken from the contract's profile
+(:func:`contract_profile`), when its reliability and durability are the discovered ones.
 """
 
 from functools import partial
@@ -16,8 +23,16 @@ from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    qos_profile_parameter_events,
+    QoSProfile,
+    ReliabilityPolicy,
+)
 from rclpy.serialization import deserialize_message
+from rclpy.topic_endpoint_info import TopicEndpointInfo
+from rosbags.interfaces import Qos
 from std_msgs.msg import Header
 
 from mp_bringup.bag import BagWriter, offered_qos
@@ -29,6 +44,61 @@ def message_class(type_name: str) -> type:
     """Return the Python class of ``pkg/msg/Name``."""
     pkg, kind, name = type_name.split('/')
     return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+
+
+_PER_PURSUER = {
+    names.CMD_VEL: qos.COMMAND, names.ODOM: qos.SENSOR_STREAM,
+    names.DETECTIONS: qos.SENSOR_STREAM, names.CAPTURES: qos.EVENTS,
+    names.COLLISIONS: qos.EVENTS, names.PLAN: qos.LATCHED_STATE,
+    names.MODE: qos.LATCHED_STATE, names.TARGET: qos.LATCHED_STATE,
+    names.INTERCEPT_POINT: qos.LATCHED_STATE, names.INTERCEPT_PATH: qos.LATCHED_STATE}
+_SYSTEM = {
+    names.TRACKS_PARTIAL: qos.SENSOR_STREAM, names.TRACKS_CONFIRMED: qos.SENSOR_STREAM,
+    names.TRACK_EVENTS: qos.SENSOR_STREAM, names.GROUND_TRUTH_TARGETS: qos.SENSOR_STREAM,
+    names.TARGET_EXITS: qos.EVENTS, names.WORLD_MARKERS: qos.LATCHED_STATE,
+    names.SIM_MARKERS: qos.SENSOR_STREAM, names.TRACK_MARKERS: qos.SENSOR_STREAM,
+    names.PLAN_MARKERS: qos.SENSOR_STREAM, names.SIM_STEP_DONE: qos.LOCKSTEP,
+    names.TRACKER_STEP_DONE: qos.LOCKSTEP, names.PLANNER_STEP_DONE: qos.LOCKSTEP,
+    names.RECORDER_PROGRESS: qos.LOCKSTEP}
+_ABSOLUTE = {names.CLOCK: qos.CLOCK, '/parameter_events': qos_profile_parameter_events}
+_PURSUER_TOPIC = re.compile(rf'(?:^|/){names.PURSUER_PREFIX}\d+/(?P<leaf>.+)$')
+
+
+def contract_profile(topic: str) -> Optional[QoSProfile]:
+    """Return the QoS the publishers of ``topic`` use by the contract, None if not known.
+
+    Topics are matched as run-relative names (a run may be pushed into a namespace):
+    ``<ns>/pursuer_<i>/odom``, ``<ns>/tracks/confirmed``; ``/clock`` and rclpy's own
+    ``/parameter_events`` are absolute.
+    """
+    if topic in _ABSOLUTE:
+        return _ABSOLUTE[topic]
+    m = _PURSUER_TOPIC.search(topic)
+    if m and m['leaf'] in _PER_PURSUER:
+        return _PER_PURSUER[m['leaf']]
+    for name, profile in _SYSTEM.items():
+        if topic == f'/{name}' or topic.endswith(f'/{name}'):
+            return profile
+    return None
+
+
+def offered_profile(info: TopicEndpointInfo, contract: Optional[QoSProfile]) -> Qos:
+    """Return a discovered publisher's offered QoS as the bag records it.
+
+    Everything as discovery reports it; only the history and depth, which DDS discovery does
+    not carry, from ``contract`` when it agrees with the publisher on reliability and
+    durability.
+    """
+    q = info.qos_profile
+    history, depth = q.history, q.depth
+    if (history == HistoryPolicy.UNKNOWN and contract is not None
+            and (contract.reliability, contract.durability) == (q.reliability, q.durability)):
+        history, depth = contract.history, contract.depth
+    return offered_qos(
+        q.reliability.name, q.durability.name, history.name, depth,
+        deadline_ns=q.deadline.nanoseconds, lifespan_ns=q.lifespan.nanoseconds,
+        liveliness=q.liveliness.name, lease_ns=q.liveliness_lease_duration.nanoseconds,
+        avoid_ros_namespace_conventions=q.avoid_ros_namespace_conventions)
 
 
 class RecorderNode(Node):
@@ -86,7 +156,17 @@ class RecorderNode(Node):
                 ReliabilityPolicy.BEST_EFFORT,
                 durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else
                 DurabilityPolicy.VOLATILE)
-            self.bag.add_topic(topic, types[0], offered_qos(reliable, latched, 10))
+            hashes = {str(i.topic_type_hash) for i in infos} - {'INVALID'}
+            contract = contract_profile(topic)
+            try:
+                if len(hashes) > 1:
+                    raise ValueError(f'{topic}: published with type hashes {sorted(hashes)}')
+                self.bag.add_topic(topic, types[0], [offered_profile(i, contract) for i in infos],
+                                   type_hash=next(iter(hashes), None))
+            except ValueError as exc:
+                self._skipped.add(topic)
+                self.get_logger().warn(f'not recording {topic}: {exc}')
+                continue
             self._subs[topic] = self.create_subscription(
                 message_class(types[0]), topic, partial(self._on_message, topic), profile,
                 raw=True)
