@@ -18,7 +18,6 @@ import time
 from mp_bringup.run_data import attribute_detections
 from mp_bringup.runner import run_in_process
 from mp_msgs_py.scenario import load_scenario
-from mp_planner import coordinator
 
 
 def main() -> None:
@@ -36,21 +35,17 @@ def main() -> None:
     if args.clutter is not None:
         sensing = dataclasses.replace(sensing, clutter_rate=args.clutter)
     replans: list[float] = []
-    plain = coordinator.Coordinator.replan
 
-    def timed(self, t):
-        start = time.perf_counter()
-        out = plain(self, t)
-        replans.append(time.perf_counter() - start)
-        return out
-    coordinator.Coordinator.replan = timed
+    def timed(stage, ports, t, seconds, box):
+        if stage == 'planner' and box:  # a replan (the stage answers at once otherwise)
+            replans.append(seconds)
     print(f'default scenario, p_detect {sensing.p_detect:g}, clutter {sensing.clutter_rate:g}'
           f'/s/sensor, {args.seeds} seeds')
     rows, walls = [], []
     for seed in range(1, args.seeds + 1):
         sc = dataclasses.replace(base, seed=seed, sensing=sensing)
         start = time.perf_counter()
-        run = run_in_process(sc)
+        run = run_in_process(sc, on_stage=timed)
         walls.append(time.perf_counter() - start)
         detected = sum(bool(len(d)) for d in attribute_detections(
             run, 4 * sensing.noise_sigma + 0.05).values())

@@ -207,31 +207,19 @@ def bench_weights() -> None:
 def bench_run_replans() -> None:
     """Print the planner's replan times over the default run, with and without the cache."""
     import statistics
-    import time
 
-    from mp_bringup.runner import run_in_process
-    from mp_planner import coordinator
-    from mp_planner.replan import CellCache
+    from mp_bringup.runner import run_in_process, StageConfigs
+    from mp_planner.stage import PlannerConfig
     print("6. The planner's replans over the default run (in-process runner, same run)")
     sc = load_scenario('paper')
-    plain = coordinator.Coordinator.replan
     for cached in (True, False):
         times: list[tuple[float, int]] = []
 
-        def timed_replan(self, t, times=times):
-            start = time.perf_counter()
-            out = plain(self, t)
-            times.append((time.perf_counter() - start, out.hypotheses))
-            return out
-        coordinator.Coordinator.replan = timed_replan
-        saved = CellCache.get
-        if not cached:
-            CellCache.get = lambda self, key, make: make()
-        try:
-            run = run_in_process(sc)
-        finally:
-            coordinator.Coordinator.replan = plain
-            CellCache.get = saved
+        def timed(stage, ports, t, seconds, box, times=times):
+            if stage == 'planner' and box:  # a replan (the stage answers at once otherwise)
+                times.append((seconds, ports.last.hypotheses))
+        configs = StageConfigs(planner=PlannerConfig(cell_cache=16 if cached else 0))
+        run = run_in_process(sc, configs, on_stage=timed)
         by_h = {}
         for dt, h in times:
             by_h.setdefault(h, []).append(dt)

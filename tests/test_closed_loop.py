@@ -151,6 +151,18 @@ def test_the_in_process_runner_gives_the_same_run(paper_run):
     assert_same_run(run_in_process(load_scenario('paper')), run)
 
 
+def test_the_summaries_are_the_same_byte_for_byte(paper_run, tmp_path):
+    _, out, _ = paper_run
+    twin = tmp_path / 'in_process'
+    proc = subprocess.run([str(BIN / 'marco_polo'), '--in-process', '--output', str(twin),
+                           '--no-animation'], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    nodes, runner = (out / 'summary.json').read_bytes(), (twin / 'summary.json').read_bytes()
+    assert nodes == runner, (nodes.decode()[:3000], runner.decode()[:3000])
+    # The mode changes are timed by the planner's decisions (sim time), not by their arrival.
+    assert b'"mode_changes"' in nodes
+
+
 @pytest.mark.parametrize('seed', [2, 6])
 def test_same_run_on_random_scenarios(tmp_path, seed):
     path = random_scenario(tmp_path, seed)

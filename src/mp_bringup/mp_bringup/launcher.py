@@ -18,8 +18,11 @@ import subprocess
 import sys
 import threading
 import time
-from typing import IO, Optional
+from typing import Any, IO, Mapping, Optional, Sequence
 
+import yaml
+
+from mp_msgs_py.config import ConfigError, from_parameters
 from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario, Scenario, ScenarioError
 
 RUN_MARKER = '.marco_polo_run'
@@ -32,38 +35,89 @@ class NodeSpec:
 
     name: str
     executable: str
+    package: str = ''
+    """The ament package that installs ``executable``."""
     namespace: str = ''
     params: dict = field(default_factory=dict)
     essential: bool = True
     """If it exits before the run is over, the run has failed."""
 
 
-def node_specs(scenario: Scenario, scenario_path: str, bag: Optional[Path],
-               real_time_factor: float, lockstep: bool,
-               sim_only: bool = False) -> list[NodeSpec]:
-    """Return the processes of a run, in start order (the recorder first, stopped last)."""
+def node_specs(scenario: Scenario, scenario_path: str, bag: Optional[Path], lockstep: bool,
+               sim_only: bool = False,
+               params: Optional[Mapping[str, Mapping[str, Any]]] = None) -> list[NodeSpec]:
+    """Return the processes of a run, in start order (the recorder first, stopped last).
+
+    ``params`` are the user's parameters by node (``sim``, ``tracker``, ``planner``,
+    ``pursuit`` for every pursuit node), checked by :func:`node_parameters`; every other
+    value is the node's own default, except the lockstep wiring set here.
+    """
+    params = params or {}
     common = {'scenario': scenario_path}
     timed = {**common, 'use_sim_time': True}
     specs = []
     if bag is not None:
-        specs.append(NodeSpec('recorder', 'recorder',
+        specs.append(NodeSpec('recorder', 'recorder', package='mp_bringup',
                               params={'output': str(bag), 'use_sim_time': True}))
     n = 0 if sim_only else len(scenario.pursuers)
     if not sim_only:
-        specs.append(NodeSpec('tracker', 'tracker', params={**timed, 'lockstep': lockstep}))
-        specs.append(NodeSpec('planner', 'planner', params={**timed, 'lockstep': lockstep}))
+        specs.append(NodeSpec('tracker', 'tracker', package='mp_tracker', params={
+            **timed, 'lockstep': lockstep, **params.get('tracker', {})}))
+        specs.append(NodeSpec('planner', 'planner', package='mp_planner', params={
+            **timed, 'lockstep': lockstep, **params.get('planner', {})}))
     for i in range(n):
-        specs.append(NodeSpec(f'pursuit_{i}', 'pursuit', namespace=f'pursuer_{i}', params={
-            **timed, 'answer_odometry': lockstep, 'wait_for_planner': lockstep}))
+        specs.append(NodeSpec(f'pursuit_{i}', 'pursuit', package='mp_pursuit',
+                              namespace=f'pursuer_{i}', params={
+                                  **timed, 'answer_odometry': lockstep,
+                                  'wait_for_planner': lockstep, **params.get('pursuit', {})}))
     # The sim last: it holds its first step until the others (and the recorder) listen.
-    specs.append(NodeSpec('sim', 'sim', params={
-        **common, 'real_time_factor': real_time_factor, 'lockstep': lockstep,
-        'expected_controllers': n if lockstep else 0, 'lockstep_timeout': 5.0,
-        'wait_for_stages': lockstep and not sim_only,
-        # It waits only as long as needed; a loaded machine can take long to start 9 nodes.
-        'start_timeout': 120.0,
-        'wait_for_subscribers': bag is not None}))
+    specs.append(NodeSpec('sim', 'sim', package='mp_sim', params={
+        **common, 'lockstep': lockstep, 'expected_controllers': n if lockstep else 0,
+        'wait_for_stages': lockstep and not sim_only, 'wait_for_subscribers': bag is not None,
+        **params.get('sim', {})}))
     return specs
+
+
+def node_parameters(assignments: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """Return ``NODE.NAME=VALUE`` assignments as {node: {parameter: value}}, each checked.
+
+    A value is read as YAML, as ``--ros-args -p`` reads it; then it must be a parameter of
+    that node's stage (:data:`mp_bringup.runner.STAGE_CONFIGS`) or of the sim's pacing
+    (:class:`mp_sim.sim_node.SimNodeConfig`), in its range. The values returned are the
+    configs' own (``2`` for a float parameter becomes ``2.0``), so a node gets the type it
+    declares.
+
+    Raises:
+        ConfigError: naming the assignment and why it cannot work.
+
+    """
+    from mp_bringup.runner import STAGE_CONFIGS
+    from mp_sim.sim_node import SimNodeConfig
+    raw: dict[str, dict[str, Any]] = {}
+    for text in assignments:
+        key, sep, value = text.partition('=')
+        node, dot, name = key.partition('.')
+        if not sep or not dot or not name:
+            raise ConfigError(text, 'expected NODE.NAME=VALUE, for example tracker.k_confirm=2')
+        try:
+            raw.setdefault(node, {})[name] = yaml.safe_load(value) if value else ''
+        except yaml.YAMLError:
+            raw.setdefault(node, {})[name] = value
+    out: dict[str, dict[str, Any]] = {}
+    for node, values in raw.items():
+        if node not in STAGE_CONFIGS:
+            raise ConfigError(f'{node}.*', f'no node {node!r} (nodes: '
+                              f'{", ".join(STAGE_CONFIGS)})')
+        classes = [STAGE_CONFIGS[node]] + ([SimNodeConfig] if node == 'sim' else [])
+        out[node] = {}
+        for name, value in values.items():
+            owner = next((c for c in classes if name in c.__dataclass_fields__), classes[0])
+            try:
+                config = from_parameters(owner, {name: value})
+            except ConfigError as exc:
+                raise ConfigError(f'{node}.{exc.name}', exc.reason) from None
+            out[node][name] = getattr(config, name)
+    return out
 
 
 def _ros_value(value: object) -> str:
@@ -205,9 +259,14 @@ def build_parser() -> argparse.ArgumentParser:
                         help='scenario file, or a shipped scenario name (default: %(default)s)')
     parser.add_argument('--output', type=Path, default=None,
                         help='run folder (default: output/<scenario name>)')
-    parser.add_argument('--real-time-factor', type=float, default=0.0,
+    parser.add_argument('--real-time-factor', type=float, default=None,
                         help='sim seconds per wall second, 0 = as fast as the lockstep chain '
-                        'goes (default: %(default)s); 1 to watch it live')
+                        "goes (default: the sim node's, 0); 1 to watch it live (the same as "
+                        '-p sim.real_time_factor=1)')
+    parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE.NAME=VALUE',
+                        help='a node parameter (repeatable), for the nodes and the in-process '
+                        'runner alike: NODE is sim, tracker, planner or pursuit (every pursuit '
+                        'node), for example -p tracker.k_confirm=2 -p planner.replan_rate=2')
     parser.add_argument('--no-lockstep', dest='lockstep', action='store_false',
                         help='let every node run free on sim-time timers (runs then depend '
                         'on timing) instead of the lockstep chain sim -> tracker -> planner '
@@ -229,12 +288,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Optional[list[str]] = None) -> int:
     """Run a scenario end to end."""
     args = build_parser().parse_args(argv)
-    if args.real_time_factor < 0:
-        print('marco_polo: error: --real-time-factor must be >= 0', file=sys.stderr)
-        return 2
+    if args.real_time_factor is not None:
+        args.param.append(f'sim.real_time_factor={args.real_time_factor!r}')
     try:
+        params = node_parameters(args.param)
         scenario = load_scenario(args.scenario)
-    except ScenarioError as exc:
+    except (ConfigError, ScenarioError) as exc:
         print(f'marco_polo: error: {exc}', file=sys.stderr)
         return 2
     output = args.output or Path('output') / scenario.name
@@ -245,10 +304,10 @@ def main(argv: Optional[list[str]] = None) -> int:
         return 2
     if args.in_process:
         from mp_bringup.report import write_report
-        from mp_bringup.runner import run_in_process
+        from mp_bringup.runner import run_in_process, stage_configs
         print(f'marco_polo: {scenario.name}: in-process runner -> {output}')
         try:
-            run_data = run_in_process(scenario)
+            run_data = run_in_process(scenario, stage_configs(params))
         except KeyboardInterrupt:
             print('marco_polo: interrupted (exit 130)')
             return 130
@@ -257,8 +316,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         print('marco_polo: run completed (exit 0)')
         return 0
     bag = output / 'bag' if args.record else None
-    specs = node_specs(scenario, scenario.source, bag, args.real_time_factor, args.lockstep,
-                       args.sim_only)
+    specs = node_specs(scenario, scenario.source, bag, args.lockstep, args.sim_only, params)
     print(f'marco_polo: {scenario.name}: {", ".join(s.name for s in specs)} -> {output}')
     status = run(specs, output, time_limit=args.time_limit)
     if status == 0 and bag is not None:

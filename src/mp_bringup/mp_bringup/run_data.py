@@ -33,7 +33,8 @@ class RunData:
     tracks: np.ndarray = field(default_factory=lambda: np.empty((0, 7)))
     """Every published track estimate: rows ``(t, track_id, x, y, vx, vy, confirmed)``."""
     modes: list = field(default_factory=list)
-    """``(t, pursuer, mode)``: every mode change the planner published."""
+    """``(t, pursuer, mode)``: every pursuer's first mode and each change, by the sim time of
+    the planner's decision (``planner/status``)."""
     end_time: float = 0.0
 
 
@@ -56,7 +57,8 @@ def run_from_messages(items: Iterable[tuple[str, int, object]]) -> RunData:
     pursuers: dict[int, list] = {}
     targets: dict[int, list] = {}
     dets, tracks = [], []
-    for topic, stamp, msg in items:
+    modes: dict[int, str] = {}
+    for topic, _, msg in items:
         leaf = topic.rsplit('/', 1)[-1]
         if topic.startswith(f'/{names.PURSUER_PREFIX}'):
             i = _topic_index(topic)
@@ -68,8 +70,6 @@ def run_from_messages(items: Iterable[tuple[str, int, object]]) -> RunData:
                 dets.append((d.stamp, i, d.x, d.y))
             elif leaf == names.CAPTURES:
                 run.captures.append(cv.capture_from_msg(msg, i))
-            elif leaf == names.MODE:
-                run.modes.append((stamp * 1e-9, i, msg.data))
             elif leaf == names.COLLISIONS:
                 run.collisions.append((cv.time_from_msg(msg.header.stamp), i, msg.point.x,
                                        msg.point.y))
@@ -78,6 +78,12 @@ def run_from_messages(items: Iterable[tuple[str, int, object]]) -> RunData:
             targets.setdefault(s.target_id, []).append((s.stamp, s.x, s.y, s.vx, s.vy))
         elif topic == f'/{names.TARGET_EXITS}':
             run.exits.append(cv.target_from_msg(msg))
+        elif topic == f'/{names.PLANNER_STATUS}':
+            t, status = cv.status_from_msg(msg)
+            for i, (mode, _) in sorted(status.items()):
+                if modes.get(i) != mode:
+                    modes[i] = mode
+                    run.modes.append((t, i, mode))
         elif topic == names.CLOCK:
             run.end_time = max(run.end_time, cv.time_from_msg(msg.clock))
         elif topic in (f'/{names.TRACKS_CONFIRMED}', f'/{names.TRACKS_PARTIAL}'):

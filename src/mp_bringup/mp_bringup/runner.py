@@ -1,132 +1,135 @@
-"""The deterministic in-process runner: the whole system's cores stepped in one process.
+"""The deterministic in-process runner: the stages of a run stepped in one process.
 
-No DDS, no timers: each step goes through the same stages in the same order as the nodes in
-lockstep (sim -> tracker -> planner -> pursuits -> sim), each core receiving what its node
-would receive. Whatever crosses a topic between nodes is passed through that topic's codec
-(a message object, not the wire), so that the cores see the same numbers as the nodes do
-(a heading through a quaternion, a time through nanoseconds): the runner and the
-multi-node system in lockstep then produce the same run, step for step.
+No DDS, no timers, and no stage logic here: each step goes through the same stages' ports
+(:mod:`mp_msgs_py.ports`) in the order of the nodes' lockstep chain (sim -> tracker ->
+planner -> pursuits -> sim). What a stage publishes is delivered, as the same message
+objects its node would publish, to every stage that subscribes to that topic, and kept as a
+recorder would (a time through nanoseconds, a heading through a quaternion), so a node run
+in lockstep and this run are the same run. The stages take the same parameter overrides as
+the nodes (:func:`stage_configs`).
 """
 
-from dataclasses import dataclass
-
-from std_msgs.msg import String
+from collections import defaultdict
+from dataclasses import dataclass, field
+import time
+from typing import Any, Callable, Mapping, Optional
 
 from mp_bringup.run_data import run_from_messages, RunData
-from mp_msgs_py import conversions as cv, names
-from mp_msgs_py.cadence import Cadence
+from mp_msgs_py import conversions as cv
+from mp_msgs_py.config import ConfigError, from_parameters
+from mp_msgs_py.ports import Outbox
 from mp_msgs_py.scenario import Scenario
-from mp_planner.coordinator import Coordinator
-from mp_pursuit.pursuer import Pursuer, PursuitConfig
-from mp_sim.world import StepEvents, World
-from mp_tracker.tracker import CONFIRMED, PARTIAL, TENTATIVE, Tracker, TrackerConfig
+from mp_planner.ports import PlannerPorts
+from mp_planner.stage import PlannerConfig
+from mp_pursuit.ports import PursuitPorts
+from mp_pursuit.pursuer import PursuitConfig
+from mp_sim.ports import SimPorts
+from mp_sim.stage import SimConfig
+from mp_tracker.ports import TrackerPorts
+from mp_tracker.stage import TrackerStageConfig
+
+STAGE_CONFIGS = {'sim': SimConfig, 'tracker': TrackerStageConfig, 'planner': PlannerConfig,
+                 'pursuit': PursuitConfig}
+"""Each node's stage config, by node name (every pursuit node takes ``pursuit``'s)."""
 
 
 @dataclass(frozen=True)
-class RunnerConfig:
-    """The nodes' parameters that change a run (the launcher's defaults)."""
+class StageConfigs:
+    """The configs of every stage of a run."""
 
-    tracker_rate: float = 10.0
-    replan_rate: float = 1.0
-    hypothesis_events: int = 2
-    planner_track_timeout: float = 1.5
-    pursuit: PursuitConfig = PursuitConfig()
+    sim: SimConfig = field(default_factory=SimConfig)
+    tracker: TrackerStageConfig = field(default_factory=TrackerStageConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    pursuit: PursuitConfig = field(default_factory=PursuitConfig)
+
+
+def stage_configs(overrides: Optional[Mapping[str, Mapping[str, Any]]] = None) -> StageConfigs:
+    """Return the stages' configs with ``overrides`` (node name -> {parameter: value}).
+
+    Parameters that are not a stage's (a node's transport settings such as ``lockstep``)
+    are the launcher's business and are ignored here.
+
+    Raises:
+        ConfigError: for an unknown node, or a stage parameter with a bad value.
+
+    """
+    out = {}
+    for node, values in (overrides or {}).items():
+        if node not in STAGE_CONFIGS:
+            raise ConfigError(f'{node}.*', f'no node {node!r} (nodes: '
+                              f'{", ".join(STAGE_CONFIGS)})')
+        cls = STAGE_CONFIGS[node]
+        mine = {k: v for k, v in values.items() if k in cls.__dataclass_fields__}
+        try:
+            out[node] = from_parameters(cls, mine)
+        except ConfigError as exc:
+            raise ConfigError(f'{node}.{exc.name}', exc.reason) from None
+    return StageConfigs(**out)
 
 
 def _wire_time(t: float) -> float:
     return cv.time_from_msg(cv.time_to_msg(t))
 
 
-def run_in_process(scenario: Scenario, config: RunnerConfig = RunnerConfig()) -> RunData:
-    """Run ``scenario`` to its end and return what a recorder would have seen."""
-    world = World(scenario)
-    n = len(scenario.pursuers)
-    tracker = Tracker(TrackerConfig.for_scenario(scenario), scenario.boundary)
-    tracker_cadence = Cadence(1.0 / config.tracker_rate)
-    coordinator = Coordinator(scenario, config.replan_rate, config.hypothesis_events,
-                              config.planner_track_timeout)
-    pursuers = [Pursuer(p, scenario.boundary, scenario.obstacles, config.pursuit)
-                for p in scenario.pursuers]
-    wire: list[tuple[str, int, object]] = []  # what a recorder would have written
+class Bus:
+    """Delivers what a stage publishes to the stages that subscribe, and keeps it all."""
 
-    def send(topic: str, t: float, msg):
-        wire.append((topic if topic.startswith('/') else f'/{topic}', round(t * 1e9), msg))
-        return msg
-    modes = dict.fromkeys(range(n), 'detect')
-    for i, mode in modes.items():
-        send(names.pursuer_topic(i, names.MODE), 0.0, String(data=mode))
-    pending = []
-    events = StepEvents(world.t)
+    def __init__(self, stages: list[Any]):
+        self._readers: dict[str, list[Any]] = defaultdict(list)
+        for stage in stages:
+            for topic in stage.subscriptions:
+                self._readers[topic.name].append(stage)
+        self.wire: list[tuple[str, int, Any]] = []
+        """``(absolute topic, sim time in ns, message)``: what a recorder would write."""
+
+    def publish(self, t: float, box: Outbox) -> None:
+        """Deliver every message of ``box`` published at ``t``."""
+        stamp = cv.nanoseconds(t)
+        for topic, msg in box:
+            self.wire.append((topic if topic.startswith('/') else f'/{topic}', stamp, msg))
+            for reader in self._readers.get(topic, ()):
+                reader.take(topic, msg)
+
+
+StageHook = Callable[[str, Any, float, float, Outbox], None]
+"""``(stage name, its ports, t, wall seconds, what it published)``, after each step."""
+
+
+def run_in_process(scenario: Scenario, configs: StageConfigs = StageConfigs(),
+                   on_step: Optional[Callable[[float], None]] = None,
+                   on_stage: Optional[StageHook] = None) -> RunData:
+    """Run ``scenario`` to its end and return what a recorder would have seen.
+
+    ``on_step(t)`` is called after every step (a progress bar), ``on_stage`` after every
+    stage's step (``sim``, ``tracker``, ``planner``, ``pursuit_<i>``: a benchmark's timer).
+    """
+    sim = SimPorts(scenario, configs.sim)
+    tracker = TrackerPorts(scenario, configs.tracker)
+    planner = PlannerPorts(scenario, configs.planner)
+    pursuits = [PursuitPorts(scenario, i, configs.pursuit)
+                for i in range(len(scenario.pursuers))]
+    # The lockstep chain's order after the sim.
+    chain = [('tracker', tracker), ('planner', planner),
+             *((f'pursuit_{i}', p) for i, p in enumerate(pursuits))]
+    bus = Bus([sim, *(ports for _, ports in chain)])
+    bus.publish(0.0, planner.initial())
+    box = sim.start()
+    clock = time.perf_counter
     while True:
-        t = _wire_time(world.t)
-        # sim: the state and what happened in the step that ended now.
-        send(names.CLOCK, t, cv.clock_msg(world.t))
-        odom = [cv.state_from_odometry(send(names.pursuer_topic(i, names.ODOM), t,
-                                            cv.odometry_from_state(
-                                                s, world.t, names.pursuer_base_frame(i))))
-                for i, s in enumerate(world.pursuer_states())]
-        for target in world.target_states():
-            send(names.GROUND_TRUTH_TARGETS, t, cv.target_to_msg(target))
-        dets = [cv.detection_from_msg(send(names.pursuer_topic(d.detection.sensor,
-                                                               names.DETECTIONS), t,
-                                           cv.detection_to_msg(d.detection)),
-                                      d.detection.sensor) for d in events.detections]
-        for target in events.exits:
-            send(names.TARGET_EXITS, t, cv.target_to_msg(target))
-        for cap, target in events.captures:
-            send(names.pursuer_topic(cap.pursuer, names.CAPTURES), t,
-                 cv.capture_to_msg(cap, target))
-        for col in events.collisions:
-            send(names.pursuer_topic(col.pursuer, names.COLLISIONS), t,
-                 cv.collision_to_msg(col))
-        # tracker
-        pending += dets
-        published, counts = [], None
-        if tracker_cadence.due(t):
-            ready = [d for d in pending if d.stamp <= t + 1e-9]
-            pending = [d for d in pending if d.stamp > t + 1e-9]
-            tracker.process(ready)
-            tracker.prune(t)
-            for status, topic in ((PARTIAL, names.TRACKS_PARTIAL),
-                                  (CONFIRMED, names.TRACKS_CONFIRMED)):
-                for track in tracker.by_status(status):
-                    msg = send(topic, t, cv.track_to_msg(track.estimate(t)))
-                    published.append((cv.track_from_msg(msg), status == CONFIRMED))
-            counts = cv.events_from_msg(cv.events_to_msg({
-                tr.track_id: tr.event_count() for tr in tracker.tracks.values()
-                if tracker.status(tr) != TENTATIVE}))
-        # planner
-        for i, (_, s) in enumerate(odom):
-            coordinator.set_pose(i, s)
-        for cap, _ in events.captures:
-            coordinator.capture(cap.pursuer)
-        for est, confirmed in published:
-            coordinator.set_track(est, confirmed)
-        if counts is not None:
-            coordinator.set_events(counts)
-        decision = coordinator.replan(t) if coordinator.due(t) else None
-        if decision is not None:
-            for i, mode in decision.modes.items():
-                if modes[i] != mode:
-                    modes[i] = mode
-                    send(names.pursuer_topic(i, names.MODE), t, String(data=mode))
-        # pursuits
-        commands = []
-        for i, p in enumerate(pursuers):
-            for j, (_, s) in enumerate(odom):
-                if j != i:
-                    p.set_other(j, s.x, s.y, scenario.pursuers[j].platform_radius)
-            for est, confirmed in published:
-                if confirmed:
-                    p.set_track(est)
-            if decision is not None:
-                if i in decision.plans:
-                    p.set_plan(*cv.path_from_msg(cv.path_to_msg(t, decision.plans[i])))
-                p.target = decision.targets[i]
-            stamp, s = odom[i]
-            cmd = p.command(t, stamp, s)
-            commands.append(cv.twist_from_msg(cv.twist_to_msg(cmd.v, cmd.w)))
-        if world.finished:
+        t = _wire_time(sim.stage.t)
+        bus.publish(t, box)
+        for name, ports in chain:
+            start = clock()
+            out = ports.step(t)
+            if on_stage is not None:
+                on_stage(name, ports, t, clock() - start, out)
+            bus.publish(t, out)
+        if on_step is not None:
+            on_step(t)
+        if sim.stage.finished:
             break
-        events = world.step([c[0] for c in commands], [c[1] for c in commands])
-    return run_from_messages(wire)
+        start = clock()
+        box = sim.step(sim.stage.t)
+        if on_stage is not None:
+            on_stage('sim', sim, t, clock() - start, box)
+    return run_from_messages(bus.wire)

@@ -18,13 +18,17 @@ The layouts are chosen so that a stock ``ros2 topic echo`` shows what each field
   the pose's and the velocity covariance, rotated into the body frame, in the twist's;
 - track event counts {id: l} <-> std_msgs/Int32MultiArray, two labelled columns
   (``track_id``, ``events``), one row per live track;
-- waypoints <-> nav_msgs/Path.
+- waypoints <-> nav_msgs/Path;
+- the planner's decision {pursuer: (mode, target)} at a time <-> diagnostic_msgs/DiagnosticArray,
+  one DiagnosticStatus per pursuer (``name`` ``pursuer_<i>``, ``message`` the mode, values
+  ``mode`` and ``target``), stamped with the decision's sim time.
 """
 
 import math
 from typing import Sequence
 
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import (
     PointStamped,
     PoseStamped,
@@ -275,3 +279,27 @@ def events_from_msg(msg: Int32MultiArray) -> dict[int, int]:
     """Return {track id: event count} of an array written by :func:`events_to_msg`."""
     data = list(msg.data)
     return {data[i]: data[i + 1] for i in range(0, len(data) - 1, 2)}
+
+
+def status_to_msg(stamp: float, modes: dict[int, str], targets: dict[int, int]
+                  ) -> DiagnosticArray:
+    """Return every pursuer's mode and target at ``stamp`` as a DiagnosticArray."""
+    msg = DiagnosticArray()
+    msg.header.stamp = time_to_msg(stamp)
+    msg.header.frame_id = names.MAP_FRAME
+    for i in sorted(modes):
+        msg.status.append(DiagnosticStatus(
+            level=DiagnosticStatus.OK, name=names.pursuer_namespace(i), message=modes[i],
+            values=[KeyValue(key='mode', value=modes[i]),
+                    KeyValue(key='target', value=str(targets[i]))]))
+    return msg
+
+
+def status_from_msg(msg: DiagnosticArray) -> tuple[float, dict[int, tuple[str, int]]]:
+    """Return ``(stamp, {pursuer: (mode, target)})`` of :func:`status_to_msg`'s array."""
+    out = {}
+    for s in msg.status:
+        values = {kv.key: kv.value for kv in s.values}
+        out[names.parse_indexed(s.name, names.PURSUER_PREFIX)] = (values['mode'],
+                                                                  int(values['target']))
+    return time_from_msg(msg.header.stamp), out

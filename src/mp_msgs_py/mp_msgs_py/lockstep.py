@@ -85,3 +85,56 @@ def counted_by(gate: Optional[StepGate]) -> Callable[[Callable], Callable]:
 def step_done(t: float) -> Header:
     """Return the notice that step ``t`` is finished."""
     return Header(stamp=cv.time_to_msg(t))
+
+
+class StepMaster:
+    """The sim's side of lockstep: the next step waits for every answer to the last one.
+
+    After publishing a step the sim calls :meth:`begin` with the answerers it expects (the
+    pursuits that publish ``cmd_vel``); :meth:`answered` marks one; :meth:`ready` says
+    whether the sim may step. A notice nobody answered within ``renotice`` wall seconds is
+    published again (a stage may have missed it while still discovering its neighbours;
+    stages that already ran the step pass it on, never rerun it). After ``timeout`` wall
+    seconds the sim steps anyway: counted in ``timeouts`` (and the run is then degraded).
+    """
+
+    def __init__(self, node: Node, notice: str, timeout: float, renotice: float = 1.0):
+        self.publisher = node.create_publisher(Header, notice, qos.LOCKSTEP)
+        self.timeout = timeout
+        self.renotice = renotice
+        self.awaiting: set[int] = set()
+        self.timeouts = 0
+        self.late: list[int] = []
+        """Who had not answered when the last timeout passed."""
+        self._since = 0.0
+        self._noticed = 0.0
+        self._t = 0.0
+
+    def notify(self, t: float, now: float) -> None:
+        """Publish that step ``t`` is finished (the chain starts from it)."""
+        self._t, self._noticed = t, now
+        self.publisher.publish(step_done(t))
+
+    def begin(self, answerers: set[int], now: float) -> None:
+        """Wait for an answer from each of ``answerers`` to the step just notified."""
+        self.awaiting, self._since = set(answerers), now
+
+    def answered(self, index: int) -> bool:
+        """Mark ``index``'s answer; return whether that was the last one awaited."""
+        if index not in self.awaiting:
+            return False
+        self.awaiting.discard(index)
+        return not self.awaiting
+
+    def ready(self, now: float) -> bool:
+        """Return whether the next step may be taken at wall time ``now``."""
+        if not self.awaiting:
+            return True
+        if now - self._since < self.timeout:
+            if now - self._noticed > self.renotice:
+                self.notify(self._t, now)
+            return False
+        self.timeouts += 1
+        self.late = sorted(self.awaiting)
+        self.awaiting.clear()
+        return True

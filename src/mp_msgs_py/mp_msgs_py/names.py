@@ -30,6 +30,9 @@ WORLD_MARKERS = 'markers/world'
 SIM_MARKERS = 'markers/sim'
 TRACK_MARKERS = 'markers/tracks'
 PLAN_MARKERS = 'markers/plans'
+PLANNER_STATUS = 'planner/status'
+"""diagnostic_msgs/DiagnosticArray stamped with the decision's sim time: every pursuer's mode
+and target, one status per pursuer, at every replan (and at the start)."""
 
 # Lockstep (std_msgs/Header, stamp = the step's sim time): each stage says it has finished a
 # step, after everything it published for it. The chain is sim -> tracker -> planner ->

@@ -9,7 +9,7 @@ a track gaining an event.
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import Optional, TYPE_CHECKING
 
 from mp_msgs_py import names
 from mp_msgs_py.cadence import Cadence
@@ -26,6 +26,9 @@ from mp_planner.channel import Weights
 from mp_planner.cspace import planning_free_space
 from mp_planner.decomposition import Decomposition
 from mp_planner.replan import CellCache
+
+if TYPE_CHECKING:
+    from mp_planner.stage import PlannerConfig
 
 
 @dataclass
@@ -48,12 +51,12 @@ class Decision:
 class Coordinator:
     """Keeps the assignments and observers of a run and decides at each replan."""
 
-    def __init__(self, scenario: Scenario, replan_rate: float = 1.0,
-                 hypothesis_events: int = 2, track_timeout: float = 1.5):
+    def __init__(self, scenario: Scenario, config: 'PlannerConfig'):
         self.scenario = scenario
-        self.hypothesis_events = hypothesis_events
-        self.track_timeout = track_timeout
-        self._cadence = Cadence(1.0 / replan_rate)
+        self.config = config
+        self.hypothesis_events = config.hypothesis_events
+        self.track_timeout = config.track_timeout
+        self._cadence = Cadence(1.0 / config.replan_rate)
         self._weights = Weights(scenario.w1, scenario.w2, scenario.w3)
         rho = max(p.platform_radius for p in scenario.pursuers)
         self._free = planning_free_space(scenario.boundary, scenario.obstacles, rho)
@@ -68,7 +71,7 @@ class Coordinator:
         self.targets = dict.fromkeys(range(len(scenario.pursuers)), names.NO_TARGET)
         self._dirty = False
         self.replans = 0
-        self.cells = CellCache()
+        self.cells = CellCache(config.cell_cache)
 
     def set_pose(self, index: int, state: UnicycleState) -> None:
         """Record pursuer ``index``'s latest state."""

@@ -6,29 +6,33 @@ interception, one per target, until capture or loss) and gives every other pursu
 maximum-reward channel over the cells (observation of hypothesised tracks, one observer
 per track, not one whose disc already covers the track: that would extend the current
 event; coverage gain; distance). A partial track is hypothesised once it has
-``hypothesis_events`` events. Per pursuer it publishes ``plan`` (nav_msgs/Path), ``mode``
-(std_msgs/String: detect, observe, pursue) and ``target`` (std_msgs/Int32, -1: none).
-The decisions are :class:`mp_planner.coordinator.Coordinator`'s; this node only converts.
+``hypothesis_events`` events. Its topics are :mod:`mp_planner.ports`'s (per pursuer
+``plan``, ``mode``, ``target``; ``planner/status``), its parameters
+:class:`~mp_planner.stage.PlannerConfig`'s; the decisions are
+:class:`mp_planner.coordinator.Coordinator`'s, and this node only converts and draws them
+(``markers/plans``).
 """
 
-from functools import partial
 import sys
 import time
 from typing import Optional
 
 from geometry_msgs.msg import Point
-from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from std_msgs.msg import ColorRGBA, Int32, Int32MultiArray, String
+from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from mp_msgs_py import conversions as cv, names, qos
 from mp_msgs_py.lockstep import counted_by, StepGate
 from mp_msgs_py.markers import cells_markers
-from mp_msgs_py.nodes import float_range, int_range, run
+from mp_msgs_py.nodes import run
+from mp_msgs_py.parameters import declare_config
+from mp_msgs_py.ports import connect
 from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario
-from mp_planner.coordinator import Coordinator, Decision
+from mp_planner.coordinator import Decision
+from mp_planner.ports import PlannerPorts
+from mp_planner.stage import PlannerConfig
 
 
 class PlannerNode(Node):
@@ -39,57 +43,25 @@ class PlannerNode(Node):
         d = ParameterDescriptor
         self.declare_parameter('scenario', DEFAULT_SCENARIO, d(
             description='Scenario file, or the name of a shipped scenario', read_only=True))
-        self.declare_parameter('replan_rate', 1.0, d(
-            description='Replans per simulated second (and one at once on an event: a track '
-            'confirmed or gaining an event, a capture)',
-            floating_point_range=float_range(0.01, 100.0), read_only=True))
-        self.declare_parameter('hypothesis_events', 2, d(
-            description='Events after which a partial track is hypothesised (observed)',
-            integer_range=int_range(1, 100), read_only=True))
-        self.declare_parameter('track_timeout', 1.5, d(
-            description='A track not updated for this long (s) is forgotten',
-            floating_point_range=float_range(0.1, 600.0), read_only=True))
         self.declare_parameter('lockstep', False, d(
             description='Decide on each step the tracker finished (tracker/step_done), then '
             'say so (planner/step_done), instead of on a timer', read_only=True))
-        p = self.get_parameter
-        sc = load_scenario(p('scenario').value)
+        config = declare_config(self, PlannerConfig)
+        sc = load_scenario(self.get_parameter('scenario').value)
         self.scenario = sc
-        self.coordinator = Coordinator(sc, p('replan_rate').value, p('hypothesis_events').value,
-                                       p('track_timeout').value)
-        n = len(sc.pursuers)
-        self._plan_pubs = [self.create_publisher(Path, names.pursuer_topic(i, names.PLAN),
-                                                 qos.LATCHED_STATE) for i in range(n)]
-        self._mode_pubs = [self.create_publisher(String, names.pursuer_topic(i, names.MODE),
-                                                 qos.LATCHED_STATE) for i in range(n)]
-        self._target_pubs = [self.create_publisher(
-            Int32, names.pursuer_topic(i, names.TARGET), qos.LATCHED_STATE) for i in range(n)]
-        self._marker_pub = self.create_publisher(MarkerArray, names.PLAN_MARKERS,
-                                                 qos.SENSOR_STREAM)
+        self.ports = PlannerPorts(sc, config)
+        self.coordinator = self.ports.stage.coordinator
         self.gate = None
-        if p('lockstep').value:
+        if self.get_parameter('lockstep').value:
             self.gate = StepGate(self, names.TRACKER_STEP_DONE, names.PLANNER_STEP_DONE,
                                  self._on_step)
-        counted = counted_by(self.gate)
-        for i in range(n):
-            self.create_subscription(Odometry, names.pursuer_topic(i, names.ODOM),
-                                     counted(partial(self._on_odom, i)), qos.SENSOR_STREAM)
-            self.create_subscription(Odometry, names.pursuer_topic(i, names.CAPTURES),
-                                     counted(partial(self._on_capture, i)), qos.EVENTS)
-        self.create_subscription(Odometry, names.TRACKS_PARTIAL,
-                                 counted(partial(self._on_track, False)), qos.SENSOR_STREAM)
-        self.create_subscription(Odometry, names.TRACKS_CONFIRMED,
-                                 counted(partial(self._on_track, True)), qos.SENSOR_STREAM)
-        self.create_subscription(Int32MultiArray, names.TRACK_EVENTS, counted(self._on_events),
-                                 qos.SENSOR_STREAM)
+        self._io = connect(self, self.ports, counted_by(self.gate))
+        self._marker_pub = self.create_publisher(MarkerArray, names.PLAN_MARKERS,
+                                                 qos.SENSOR_STREAM)
         if self.gate is None:
             # Often enough to answer events soon; the coordinator says when a replan is due.
-            self.create_timer(min(0.1, 1.0 / p('replan_rate').value), self._on_timer)
-        self._published = {}
-        for i in range(n):
-            self._published[i] = (self.coordinator.modes[i], self.coordinator.targets[i])
-            self._mode_pubs[i].publish(String(data=self.coordinator.modes[i]))
-            self._target_pubs[i].publish(Int32(data=self.coordinator.targets[i]))
+            self.create_timer(min(0.1, 1.0 / config.replan_rate), self._on_timer)
+        self._io.publish(self.ports.initial())
 
     @property
     def assigned(self) -> dict[int, int]:
@@ -101,61 +73,39 @@ class PlannerNode(Node):
         """Replans done so far."""
         return self.coordinator.replans
 
-    def _on_odom(self, index: int, msg: Odometry) -> None:
-        self.coordinator.set_pose(index, cv.state_from_odometry(msg)[1])
-
-    def _on_capture(self, index: int, msg: Odometry) -> None:
-        cap = cv.capture_from_msg(msg, index)
-        track = self.coordinator.capture(index)
-        if track is not None:
-            self.get_logger().info(f'pursuer_{index} captured its target (track_{track}, '
-                                   f'target_{cap.target_id}): back to detection')
-
-    def _on_track(self, confirmed: bool, msg: Odometry) -> None:
-        self.coordinator.set_track(cv.track_from_msg(msg), confirmed)
-
-    def _on_events(self, msg: Int32MultiArray) -> None:
-        self.coordinator.set_events(cv.events_from_msg(msg))
-
     def _on_timer(self) -> None:
         self._on_step(self.get_clock().now().nanoseconds * 1e-9)
 
     def _on_step(self, t: float) -> None:
-        if not self.coordinator.due(t):
-            return
         start = time.perf_counter()
-        decision = self.coordinator.replan(t)
-        self._publish(decision)
+        box = self.ports.step(t)
+        if not box:
+            return
+        self._io.publish(box)
+        decision = self.ports.last
+        for note in decision.notes:
+            self.get_logger().info(note)
+        self._marker_pub.publish(self._markers(decision))
         self.get_logger().info(f'replan {self.replans}: {1e3 * (time.perf_counter() - start):.1f}'
                                f' ms, {decision.hypotheses} hypotheses, {len(self.assigned)} '
                                'pursuing', throttle_duration_sec=10.0)
 
-    def _publish(self, decision: Decision) -> None:
-        for note in decision.notes:
-            self.get_logger().info(note)
+    def _markers(self, decision: Decision) -> MarkerArray:
         markers = MarkerArray()
         clear = Marker()
         clear.action = Marker.DELETEALL
         markers.markers.append(clear)
-        for i, mode in decision.modes.items():
-            if i in decision.plans:
-                waypoints = decision.plans[i]
-                self._plan_pubs[i].publish(cv.path_to_msg(decision.t, waypoints))
-                if waypoints:
-                    s = self.coordinator.poses[i]
-                    markers.markers.append(_plan_marker(decision.t, i, (s.x, s.y), waypoints))
-            if mode != self._published[i][0]:
-                self._mode_pubs[i].publish(String(data=mode))
-            if decision.targets[i] != self._published[i][1]:
-                self._target_pubs[i].publish(Int32(data=decision.targets[i]))
-            self._published[i] = (mode, decision.targets[i])
+        for i, waypoints in decision.plans.items():
+            if waypoints:
+                s = self.coordinator.poses[i]
+                markers.markers.append(_plan_marker(decision.t, i, (s.x, s.y), waypoints))
         if decision.cells is not None:
             d = decision.cells
             markers.markers += cells_markers(
                 decision.t, [(list(c.polygon.exterior.coords), bool(c.label)) for c in d.cells],
                 [(d.graph.nodes[a]['centroid'], data['midpoint'], d.graph.nodes[b]['centroid'])
                  for a, b, data in d.graph.edges(data=True)])
-        self._marker_pub.publish(markers)
+        return markers
 
 
 def _plan_marker(stamp: float, index: int, start, waypoints) -> Marker:

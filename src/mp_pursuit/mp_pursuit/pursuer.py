@@ -17,6 +17,7 @@ from shapely.geometry import LineString, Point, Polygon
 from shapely.prepared import prep
 
 from mp_msgs_py import names
+from mp_msgs_py.config import param, StageConfig
 from mp_msgs_py.domain import TrackEstimate, UnicycleState
 from mp_msgs_py.scenario import PursuerSpec
 from mp_msgs_py.workspace import exit_time, free_space
@@ -35,15 +36,28 @@ SEPARATION = 0.15
 
 
 @dataclass(frozen=True)
-class PursuitConfig:
-    """Tunables of the controller (the pursuit node's parameters)."""
+class PursuitConfig(StageConfig):
+    """Parameters of the pursuit stage (the ``pursuit`` node's, one to one)."""
 
-    control_period: float = 0.05
-    odom_timeout: float = 0.5
-    plan_timeout: float = 30.0
-    track_timeout: float = 2.0
-    handover: float = 0.5
-    waypoint_tolerance: float = 0.1
+    control_rate: float = param(
+        0.0, "Commands per simulated second when running free; 0 takes the scenario's step "
+        '(one command per step, as in lockstep, where each odometry is answered)', unit='Hz',
+        low=0.0, high=1000.0)
+    odom_timeout: float = param(
+        0.5, 'Stop when the odometry is older than this (sim time; also wall seconds without '
+        'any odometry)', unit='s', low=0.01, high=60.0, read_only=False)
+    plan_timeout: float = param(30.0, 'Ignore a plan older than this', unit='s', low=0.1,
+                                high=3600.0, read_only=False)
+    track_timeout: float = param(2.0, 'Stop pursuing a track not updated for this long',
+                                 unit='s', low=0.05, high=600.0, read_only=False)
+    handover: float = param(0.5, 'Distance below which the pursuer tracks the target directly',
+                            unit='m', low=0.0, high=5.0, read_only=False)
+    waypoint_tolerance: float = param(0.1, 'Distance at which a waypoint counts as reached',
+                                      unit='m', low=0.01, high=5.0, read_only=False)
+
+    def period(self, step: float) -> float:
+        """Return the time one command is applied for, given the scenario's ``step``."""
+        return 1.0 / self.control_rate if self.control_rate > 0.0 else step
 
 
 @dataclass
@@ -63,9 +77,11 @@ class Pursuer:
     """The controller of one pursuer."""
 
     def __init__(self, spec: PursuerSpec, boundary: Sequence[Sequence[float]],
-                 obstacles: Sequence, config: PursuitConfig = PursuitConfig()):
+                 obstacles: Sequence, config: PursuitConfig, period: float):
         self.spec = spec
         self.config = config
+        self.period = period
+        """How long one command is applied (s): the model step of its predictions."""
         self._boundary = boundary
         self._free = free_space(boundary, obstacles, spec.platform_radius)
         self._free_prep = prep(self._free)
@@ -81,7 +97,7 @@ class Pursuer:
     @property
     def limits(self) -> Limits:
         """Speed limits and control period."""
-        return Limits(self.spec.v_max, self.spec.w_max, self.config.control_period)
+        return Limits(self.spec.v_max, self.spec.w_max, self.period)
 
     def set_plan(self, stamp: float, waypoints: Sequence[tuple[float, float]]) -> None:
         """Replace the plan (followed when there is no target)."""
@@ -118,7 +134,7 @@ class Pursuer:
     def _safe(self, s: UnicycleState, v: float, w: float,
               heading: Optional[float] = None) -> bool:
         """Return whether the next steps keep the platform in C_free and off other robots."""
-        dt = 4.0 * self.config.control_period
+        dt = 4.0 * self.period
         h = s.theta + 0.5 * w * dt if heading is None else heading
         x, y = s.x + v * dt * math.cos(h), s.y + v * dt * math.sin(h)
         if not self._free_prep.covers(LineString([(s.x, s.y), (x, y)])):
@@ -137,7 +153,7 @@ class Pursuer:
         robot's heading), so the choice stays the same while the robot turns towards it.
         """
         wanted = math.atan2(self._goal[1] - s.y, self._goal[0] - s.x) if self._goal \
-            else s.theta + 0.5 * w * 4.0 * self.config.control_period
+            else s.theta + 0.5 * w * 4.0 * self.period
         v = max(v, 0.5 * self.spec.v_max)  # probe far enough to judge a heading
         for offset in (0.0, 0.5, -0.5, 1.0, -1.0, 1.5, -1.5, 2.0, -2.0, 2.6, -2.6, math.pi):
             heading = wanted + offset

@@ -1,37 +1,36 @@
 """The ``sim`` node: steps the world, serves ``/clock`` and publishes what robots sense.
 
-Runs on the wall clock (it *is* the clock of everyone else): free-running at
-``real_time_factor`` (0 = as fast as possible) or, with ``lockstep``, one step after every
-pursuit controller has answered the last odometry (or ``lockstep_timeout`` wall seconds have
-passed, which is counted and reported). Each step's messages end with ``sim/step_done``, the
-start of the lockstep chain (see :mod:`mp_msgs_py.lockstep`). When it records
-(``wait_for_subscribers``) it keeps within a few steps of the recorder's progress.
+The sim stage (:mod:`mp_sim.stage`) bound to its topics (:mod:`mp_sim.ports`), on the wall
+clock (it *is* the clock of everyone else): free-running at ``real_time_factor`` (0 = as
+fast as possible) or, with ``lockstep``, one step after every pursuit controller has
+answered the last odometry (:class:`mp_msgs_py.lockstep.StepMaster`: a notice nobody
+answered is repeated, and after ``lockstep_timeout`` wall seconds the sim steps anyway,
+counted and reported). Each step's messages end with ``sim/step_done``, the start of the
+lockstep chain. When it records (``wait_for_subscribers``) it keeps within a few steps of
+the recorder's progress.
 """
 
-from functools import partial
-import math
+from dataclasses import dataclass
 import sys
 import time
 from typing import Optional
 
-from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped, Twist
-from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import (
-    ParameterDescriptor,
-    SetParametersResult,
-)
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from mp_msgs_py import conversions as cv, names, qos
-from mp_msgs_py.lockstep import step_done
+from mp_msgs_py.config import param, StageConfig
+from mp_msgs_py.lockstep import StepMaster
 from mp_msgs_py.markers import robots_markers, world_markers
-from mp_msgs_py.nodes import float_range, int_range, run
+from mp_msgs_py.nodes import run
+from mp_msgs_py.parameters import declare_config
+from mp_msgs_py.ports import connect
 from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario
-from mp_sim.world import StepEvents, World
+from mp_sim.ports import SimPorts
+from mp_sim.stage import SimConfig
 
 STAGE_SETTLE = 2.0
 """Wall seconds the graph must stay complete and unchanged before the first step."""
@@ -39,8 +38,37 @@ FLOW_STEPS = 20
 """Steps the sim may run ahead of the recorder (writers keep the last 100 messages)."""
 FLOW_TIMEOUT = 5.0
 """Wall seconds to wait for a recorder that does not catch up (counted, reported)."""
-RENOTICE = 1.0
-"""Wall seconds without every answer after which a step's notice is repeated."""
+
+
+@dataclass(frozen=True)
+class SimNodeConfig(StageConfig):
+    """How the ``sim`` node paces and synchronises the run (its transport, not the world)."""
+
+    real_time_factor: float = param(
+        0.0, 'Simulated seconds per wall second; 0 runs as fast as possible (in lockstep: as '
+        'fast as the chain answers)', low=0.0, high=1000.0, read_only=False)
+    lockstep: bool = param(False, 'Advance a step only after every controller answered the '
+                           'last one', read_only=False)
+    lockstep_timeout: float = param(
+        5.0, 'Wall seconds to wait for the controllers in lockstep before stepping anyway '
+        '(counted as a lockstep timeout)', unit='s', low=0.001, high=600.0, read_only=False)
+    expected_controllers: int = param(
+        0, 'In lockstep, controllers (cmd_vel publishers) to wait for at start', low=0,
+        high=1000)
+    wait_for_stages: bool = param(
+        False, 'Hold the first step until the lockstep stages after the sim (the '
+        'tracker/step_done and planner/step_done publishers) are there')
+    wait_for_subscribers: bool = param(
+        False, 'Hold the first step until every topic of the sim has a subscriber (a '
+        'recorder), and keep within a few steps of the recorder (recorder/progress), so that '
+        'a bag misses nothing')
+    start_timeout: float = param(
+        120.0, 'Wall seconds to hold the first step for controllers, stages and subscribers '
+        '(it waits only as long as they take to appear)', unit='s', low=0.0, high=3600.0)
+    marker_rate: float = param(5.0, 'Marker updates per simulated second (0 disables them)',
+                               unit='Hz', low=0.0, high=100.0, read_only=False)
+    exit_at_end: bool = param(True, 'Stop the node when the scenario duration has been '
+                              'simulated')
 
 
 class SimNode(Node):
@@ -50,47 +78,15 @@ class SimNode(Node):
         super().__init__('sim', **kwargs)
         self.declare_parameter('scenario', DEFAULT_SCENARIO, ParameterDescriptor(
             description='Scenario file, or the name of a shipped scenario', read_only=True))
-        self.declare_parameter('real_time_factor', 1.0, ParameterDescriptor(
-            description='Simulated seconds per wall second; 0 runs as fast as possible',
-            floating_point_range=float_range(0.0, 1000.0)))
-        self.declare_parameter('lockstep', False, ParameterDescriptor(
-            description='Advance a step only after every controller answered the last one'))
-        self.declare_parameter('lockstep_timeout', 2.0, ParameterDescriptor(
-            description='Wall seconds to wait for controllers in lockstep before stepping',
-            floating_point_range=float_range(0.001, 60.0)))
-        self.declare_parameter('expected_controllers', 0, ParameterDescriptor(
-            description='In lockstep, controllers (cmd_vel publishers) to wait for at start',
-            integer_range=int_range(0, 1000)))
-        self.declare_parameter('wait_for_stages', False, ParameterDescriptor(
-            description='Hold the first step until the lockstep stages after the sim (the '
-            'tracker/step_done and planner/step_done publishers) are there', read_only=True))
-        self.declare_parameter('wait_for_subscribers', False, ParameterDescriptor(
-            description='Hold the first step until every topic of the sim has a subscriber '
-            '(a recorder), and keep within a few steps of the recorder (recorder/progress), '
-            'so that a bag misses nothing', read_only=True))
-        self.declare_parameter('start_timeout', 10.0, ParameterDescriptor(
-            description='Wall seconds to hold the first step for controllers and subscribers',
-            floating_point_range=float_range(0.0, 600.0), read_only=True))
-        self.declare_parameter('cmd_timeout', 0.5, ParameterDescriptor(
-            description='Sim seconds after which a cmd_vel that stopped arriving counts as zero',
-            floating_point_range=float_range(0.0, 60.0)))
-        self.declare_parameter('marker_rate', 5.0, ParameterDescriptor(
-            description='Marker updates per simulated second (0 disables them)',
-            floating_point_range=float_range(0.0, 100.0)))
-        self.declare_parameter('exit_at_end', True, ParameterDescriptor(
-            description='Stop the node when the scenario duration has been simulated',
-            read_only=True))
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        stage_config = declare_config(self, SimConfig, self._on_stage_config)
+        self.cfg = declare_config(self, SimNodeConfig, self._on_node_config)
 
         scenario = load_scenario(self.get_parameter('scenario').value)
-        self.world = World(scenario)
+        self.ports = SimPorts(scenario, stage_config)
         n = len(scenario.pursuers)
         self.done = False
-        self._cmd = [(0.0, 0.0, -math.inf)] * n  # (v, w, sim time received)
-        self._awaiting: set[int] = set()
-        self._await_since = 0.0
-        self.lockstep_timeouts = 0
-        self._rejected = 0
+        self._rejected_seen = 0
         self._next_marker = 0.0
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._wall_start: Optional[float] = None
@@ -98,90 +94,84 @@ class SimNode(Node):
         self._started = False
         self._created = self._now()
 
-        self._clock_pub = self.create_publisher(ClockMsg, names.CLOCK, qos.CLOCK)
-        self._odom_pubs = [self.create_publisher(Odometry, names.pursuer_topic(i, names.ODOM),
-                                                 qos.SENSOR_STREAM) for i in range(n)]
-        self._det_pubs = [self.create_publisher(
-            PoseWithCovarianceStamped, names.pursuer_topic(i, names.DETECTIONS),
-            qos.SENSOR_STREAM) for i in range(n)]
-        self._capture_pubs = [self.create_publisher(
-            Odometry, names.pursuer_topic(i, names.CAPTURES), qos.EVENTS) for i in range(n)]
-        self._collision_pubs = [self.create_publisher(
-            PointStamped, names.pursuer_topic(i, names.COLLISIONS), qos.EVENTS)
-            for i in range(n)]
-        self._truth_pub = self.create_publisher(Odometry, names.GROUND_TRUTH_TARGETS,
-                                                qos.SENSOR_STREAM)
-        self._exit_pub = self.create_publisher(Odometry, names.TARGET_EXITS, qos.EVENTS)
+        self._cmd_topics = {names.pursuer_topic(i, names.CMD_VEL): i for i in range(n)}
+        self._io = connect(self, self.ports, on_taken=self._on_taken)
+        self._cmd_subs = [self._io.subscriptions[t] for t in self._cmd_topics]
         self._world_pub = self.create_publisher(MarkerArray, names.WORLD_MARKERS,
                                                 qos.LATCHED_STATE)
         self._marker_pub = self.create_publisher(MarkerArray, names.SIM_MARKERS,
                                                  qos.SENSOR_STREAM)
-        self._done_pub = self.create_publisher(Header, names.SIM_STEP_DONE, qos.LOCKSTEP)
+        self.master = StepMaster(self, names.SIM_STEP_DONE, self.cfg.lockstep_timeout)
+        self._done_pub = self.master.publisher
         # Only to see, before the start, that the later stages of the chain are matched.
         self._stage_probes = [self.create_subscription(Header, topic, lambda _: None,
                                                        qos.LOCKSTEP)
                               for topic in (names.TRACKER_STEP_DONE, names.PLANNER_STEP_DONE)]
         self._stages_seen = 0.0  # since when the graph has been complete and unchanged
         self._graph_seen: tuple = ()
-        self._recording = self.get_parameter('wait_for_subscribers').value  # read-only
         self._recorded_steps = -1  # the last step the recorder wrote
         self._flow_since: Optional[float] = None
         self.flow_timeouts = 0
         self._progress_sub = self.create_subscription(
             Header, names.RECORDER_PROGRESS, self._on_recorder_progress, qos.LOCKSTEP)
-        self._noticed = 0.0
-        self._cmd_subs = [self.create_subscription(
-            Twist, names.pursuer_topic(i, names.CMD_VEL), partial(self._on_cmd_vel, i),
-            qos.COMMAND) for i in range(n)]
-        self._all_pubs = [self._clock_pub, self._truth_pub, self._exit_pub, self._world_pub,
-                          self._marker_pub, *self._odom_pubs, *self._det_pubs,
-                          *self._capture_pubs, *self._collision_pubs]
+        self._all_pubs = [*self._io.publishers.values(), self._world_pub, self._marker_pub]
+        self._odom_pubs = [self._io.publishers[names.pursuer_topic(i, names.ODOM)]
+                           for i in range(n)]
         self._timer = self.create_timer(self._tick_period(), self._on_tick, clock=self._wall)
 
         self._world_pub.publish(world_markers(0.0, scenario.boundary, scenario.obstacles))
         self.get_logger().info(
             f'scenario {scenario.name!r} ({scenario.source}): {n} pursuers, '
             f'{len(self.world.evaders)} targets, {scenario.duration:g} s at step '
-            f'{scenario.step:g} s, real_time_factor {self._rtf():g}'
-            f'{", lockstep" if self._lockstep() else ""}')
+            f'{scenario.step:g} s, real_time_factor {self.cfg.real_time_factor:g}'
+            f'{", lockstep" if self.cfg.lockstep else ""}')
 
-    def _rtf(self) -> float:
-        return self.get_parameter('real_time_factor').value
+    @property
+    def world(self):
+        """The simulated world (ground truth)."""
+        return self.ports.stage.world
 
-    def _lockstep(self) -> bool:
-        return self.get_parameter('lockstep').value
+    @property
+    def lockstep_timeouts(self) -> int:
+        """Steps taken without every controller's answer."""
+        return self.master.timeouts
+
+    @property
+    def _rejected(self) -> int:
+        return self.ports.rejected
 
     def _tick_period(self) -> float:
         # In lockstep the answers themselves trigger steps; the tick only paces and times out.
-        rtf = self._rtf()
+        rtf = self.cfg.real_time_factor
         if rtf > 0.0:
             return min(self.world.dt / rtf, 0.01)
-        return 0.01 if self._lockstep() else 0.0
+        return 0.01 if self.cfg.lockstep else 0.0
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         for p in params:
             if p.name == 'use_sim_time' and p.value:
                 return SetParametersResult(
                     successful=False, reason='sim is the clock source: use_sim_time must be false')
-        for p in params:
-            if p.name in ('real_time_factor', 'lockstep'):
-                # Re-anchor the pacing and the tick at the next tick.
-                self._wall_start = None
         return SetParametersResult(successful=True)
 
-    def _on_cmd_vel(self, index: int, msg: Twist) -> None:
-        v, w = cv.twist_from_msg(msg)
-        if not (math.isfinite(v) and math.isfinite(w)):
-            self._rejected += 1
+    def _on_stage_config(self, config: SimConfig) -> None:
+        self.ports.stage.config = config
+
+    def _on_node_config(self, config: SimNodeConfig) -> None:
+        self.cfg = config
+        self.master.timeout = config.lockstep_timeout
+        self._wall_start = None  # re-anchor the pacing and the tick at the next tick
+
+    def _on_taken(self, topic: str) -> None:
+        if self.ports.rejected != self._rejected_seen:
+            self._rejected_seen = self.ports.rejected
             self.get_logger().warn(
-                f'pursuer_{index}: rejected cmd_vel with non-finite values (v={v}, w={w}); '
-                f'{self._rejected} rejected so far', throttle_duration_sec=1.0)
+                f'{topic}: rejected cmd_vel with non-finite values; {self._rejected_seen} '
+                'rejected so far', throttle_duration_sec=1.0)
             return
-        self._cmd[index] = (v, w, self.world.t)
-        if index in self._awaiting:
-            self._awaiting.discard(index)
-            if not self._awaiting and self._started and not self.done:
-                self._step_while_ready()
+        i = self._cmd_topics[topic]
+        if self.master.answered(i) and self._started and not self.done:
+            self._step_while_ready()
 
     def _on_tick(self) -> None:
         if self.done:
@@ -200,10 +190,10 @@ class SimNode(Node):
     def _may_start(self, now: float) -> bool:
         """Hold the first step until controllers and subscribers are there, or time is up."""
         missing = []
-        expected = self.get_parameter('expected_controllers').value
+        expected = self.cfg.expected_controllers
         if len(self._controllers()) < expected:
             missing.append(f'{expected - len(self._controllers())} of {expected} controllers')
-        if self.get_parameter('wait_for_stages').value:
+        if self.cfg.wait_for_stages:
             absent = [p.topic_name for p in self._stage_probes if p.get_publisher_count() == 0]
             odom = [p.get_subscription_count() for p in self._odom_pubs]
             graph = (tuple(p.get_subscription_count() for p in self._all_pubs),
@@ -219,11 +209,11 @@ class SimNode(Node):
             if now - self._stages_seen < STAGE_SETTLE:
                 # A lost first notice or odometry would stall the chain: let discovery end.
                 missing.append(f'the graph to stay unchanged for {STAGE_SETTLE:g} s')
-        if self._recording:
+        if self.cfg.wait_for_subscribers:
             idle = [p.topic_name for p in self._all_pubs if p.get_subscription_count() == 0]
             if idle:
                 missing.append(f'subscribers on {len(idle)} topics (first: {idle[0]})')
-        if missing and now - self._created < self.get_parameter('start_timeout').value:
+        if missing and now - self._created < self.cfg.start_timeout:
             return False
         if missing:
             self.get_logger().warn(f'starting without {" and ".join(missing)}: start_timeout '
@@ -231,9 +221,7 @@ class SimNode(Node):
         self._started = True
         self._wall_start, self._steps_at_start = now, self.world.steps
         # The state at t = 0, once everyone listens: controllers answer it in lockstep.
-        self._publish_state(StepEvents(self.world.t))
-        if self._lockstep():
-            self._awaiting, self._await_since = self._controllers(), now
+        self._publish_state(self.ports.start())
         return True
 
     def _step_while_ready(self) -> None:
@@ -241,29 +229,23 @@ class SimNode(Node):
         budget_end = time.monotonic() + 0.02
         while not self.done and time.monotonic() < budget_end:
             now = self._now()
-            if self._lockstep() and self._awaiting:
-                if now - self._await_since < self.get_parameter('lockstep_timeout').value:
-                    if now - self._noticed > RENOTICE:
-                        # Say it again: a stage may have missed a notice while discovering
-                        # another (volatile topics); stages that ran the step pass it on.
-                        self._noticed = now
-                        self._done_pub.publish(step_done(self.world.t))
-                    return
-                self.lockstep_timeouts += 1
+            if self.cfg.lockstep and not self.master.ready(now):
+                return
+            if self.master.late:
                 self.get_logger().warn(
-                    f'lockstep: no answer from pursuers {sorted(self._awaiting)} within the '
-                    f'timeout ({self.lockstep_timeouts} timeouts so far)',
+                    f'lockstep: no answer from pursuers {self.master.late} within the '
+                    f'timeout ({self.master.timeouts} timeouts so far)',
                     throttle_duration_sec=2.0)
-                self._awaiting.clear()
+                self.master.late = []
             if self._behind_recorder(now):
                 return
             if self.world.finished:
                 # Only now: in lockstep every stage has finished the last step, too.
                 self._finish()
                 return
-            if self._rtf() > 0.0 and not self._due(now):
+            if self.cfg.real_time_factor > 0.0 and not self._due(now):
                 return
-            self._advance()
+            self._publish_state(self.ports.step(self.world.t))
 
     def _on_recorder_progress(self, msg: Header) -> None:
         steps = round(cv.time_from_msg(msg.stamp) / self.world.dt)
@@ -276,7 +258,7 @@ class SimNode(Node):
         recorder than that would lose messages from the bag. At the end, the recorder must
         have written the last step.
         """
-        if not self._recording or \
+        if not self.cfg.wait_for_subscribers or \
                 self._progress_sub.get_publisher_count() == 0:
             return False
         limit = 0 if self.world.finished else FLOW_STEPS
@@ -297,57 +279,38 @@ class SimNode(Node):
         return False
 
     def _due(self, now: float) -> bool:
-        target = (now - self._wall_start) * self._rtf() / self.world.dt
+        target = (now - self._wall_start) * self.cfg.real_time_factor / self.world.dt
         return self.world.steps - self._steps_at_start < target
-
-    def _advance(self) -> None:
-        w = self.world
-        timeout = self.get_parameter('cmd_timeout').value
-        v = [c[0] if w.t - c[2] <= timeout else 0.0 for c in self._cmd]
-        om = [c[1] if w.t - c[2] <= timeout else 0.0 for c in self._cmd]
-        events = w.step(v, om)
-        self._publish_state(events)
-        if self._lockstep():
-            self._awaiting = self._controllers()
-            self._await_since = self._now()
 
     def _controllers(self) -> set[int]:
         return {i for i, sub in enumerate(self._cmd_subs) if sub.get_publisher_count() > 0}
 
-    def _publish_state(self, ev: StepEvents) -> None:
-        w, t = self.world, ev.t
-        self._clock_pub.publish(cv.clock_msg(t))
-        states = w.pursuer_states()
-        for i, s in enumerate(states):
-            self._odom_pubs[i].publish(cv.odometry_from_state(s, t, names.pursuer_base_frame(i)))
-        targets = w.target_states()
-        for target in targets:
-            self._truth_pub.publish(cv.target_to_msg(target))
-        for d in ev.detections:
-            self._det_pubs[d.detection.sensor].publish(cv.detection_to_msg(d.detection))
-        for target in ev.exits:
-            self._exit_pub.publish(cv.target_to_msg(target))
-            self.get_logger().info(f'target_{target.target_id} left S at t={target.stamp:.2f} s')
-        for cap, target in ev.captures:
-            self._capture_pubs[cap.pursuer].publish(cv.capture_to_msg(cap, target))
-            self.get_logger().info(f'target_{cap.target_id} captured by pursuer_{cap.pursuer} '
-                                   f'at t={cap.stamp:.2f} s')
-        for col in ev.collisions:
-            self._collision_pubs[col.pursuer].publish(cv.collision_to_msg(col))
-            self.get_logger().warn(f'pursuer_{col.pursuer} collided with {col.other} at '
-                                   f'({col.x:.2f}, {col.y:.2f}), t={col.stamp:.2f} s: stopped')
-        for tid in ev.entered:
-            self.get_logger().info(f'target_{tid} entered S at t={t:.2f} s')
-        rate = self.get_parameter('marker_rate').value
+    def _publish_state(self, box) -> None:
+        self._io.publish(box)
+        out = self.ports.last
+        t = out.t
+        log = self.get_logger()
+        for target in out.exits:
+            log.info(f'target_{target.target_id} left S at t={target.stamp:.2f} s')
+        for cap, _ in out.captures:
+            log.info(f'target_{cap.target_id} captured by pursuer_{cap.pursuer} at '
+                     f't={cap.stamp:.2f} s')
+        for col in out.collisions:
+            log.warn(f'pursuer_{col.pursuer} collided with {col.other} at ({col.x:.2f}, '
+                     f'{col.y:.2f}), t={col.stamp:.2f} s: stopped')
+        for tid in out.entered:
+            log.info(f'target_{tid} entered S at t={t:.2f} s')
+        rate = self.cfg.marker_rate
         if rate > 0.0 and t >= self._next_marker - 1e-9:
             self._next_marker = t + 1.0 / rate
-            sc = w.scenario
+            sc = self.world.scenario
             self._marker_pub.publish(robots_markers(
-                t, states, [p.sensor_radius for p in sc.pursuers],
-                [p.platform_side for p in sc.pursuers], targets, lifetime=2.0 / rate))
+                t, out.pursuers, [p.sensor_radius for p in sc.pursuers],
+                [p.platform_side for p in sc.pursuers], out.targets, lifetime=2.0 / rate))
         # Last: everything of this step has been published (the lockstep chain starts here).
-        self._done_pub.publish(step_done(t))
-        self._noticed = self._now()
+        self.master.notify(t, self._now())
+        if self.cfg.lockstep:
+            self.master.begin(self._controllers(), self._now())
 
     def _finish(self) -> None:
         w = self.world
@@ -361,8 +324,7 @@ class SimNode(Node):
 
 def main(args: Optional[list[str]] = None) -> int:
     """Run the ``sim`` node until the scenario ends (or Ctrl-C)."""
-    return run(SimNode, 'sim', args,
-               done=lambda n: n.done and n.get_parameter('exit_at_end').value)
+    return run(SimNode, 'sim', args, done=lambda n: n.done and n.cfg.exit_at_end)
 
 
 if __name__ == '__main__':

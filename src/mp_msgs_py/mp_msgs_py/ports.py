@@ -1,0 +1,77 @@
+"""A stage's topics: what it takes from which topic and what it puts on which.
+
+Every stage package has a ``ports.py`` whose class owns the stage and binds it to the
+contract: :meth:`take` decodes a message of one of its ``subscriptions`` (through
+:mod:`mp_msgs_py.conversions`, validating it) into the stage's next inputs, and
+:meth:`step` runs the stage on them and returns the messages to publish, in order. The node
+and the in-process runner both drive a stage only through these, so the two transports
+carry the same values by construction. Topic names are relative to the run's namespace
+(``pursuer_<i>/odom``, ``tracks/confirmed``); a node in a pursuer's namespace resolves them
+with :func:`mp_msgs_py.names.system_topic`.
+"""
+
+from dataclasses import dataclass
+from functools import partial
+from typing import Any, Callable, Optional, Protocol
+
+from rclpy.qos import QoSProfile
+
+Outbox = list[tuple[str, Any]]
+"""Messages to publish: ``(topic, message)`` in publishing order."""
+
+
+@dataclass(frozen=True)
+class Topic:
+    """A topic of the contract as a stage uses it."""
+
+    name: str
+    msg_type: type
+    qos: QoSProfile
+
+
+class Ports(Protocol):
+    """What the node and the runner know of a stage."""
+
+    subscriptions: list[Topic]
+    publications: list[Topic]
+
+    def take(self, topic: str, msg: Any) -> None:
+        """Decode ``msg`` of ``topic`` into the stage's next inputs."""
+
+    def step(self, t: float) -> Outbox:
+        """Run the stage at ``t`` on the inputs taken so far; return what to publish."""
+
+
+def connect(node: Any, ports: Ports, counted: Callable[[Callable], Callable] = lambda cb: cb,
+            resolve: Callable[[str], str] = lambda topic: topic,
+            on_taken: Optional[Callable[[str], None]] = None) -> 'Connection':
+    """Create ``node``'s subscriptions and publishers for ``ports``.
+
+    Every subscription hands its messages to ``ports.take`` (wrapped by ``counted``, the
+    lockstep gate's count of taken messages), then calls ``on_taken(topic)``; ``resolve``
+    maps a run-relative topic to the name the node uses (a node in a pursuer's namespace).
+    """
+    def take(topic: str, msg: Any) -> None:
+        ports.take(topic, msg)
+        if on_taken is not None:
+            on_taken(topic)
+
+    return Connection(
+        {topic.name: node.create_subscription(topic.msg_type, resolve(topic.name),
+                                              counted(partial(take, topic.name)), topic.qos)
+         for topic in ports.subscriptions},
+        {topic.name: node.create_publisher(topic.msg_type, resolve(topic.name), topic.qos)
+         for topic in ports.publications})
+
+
+@dataclass
+class Connection:
+    """A node's subscriptions and publishers for its ports, by run-relative topic name."""
+
+    subscriptions: dict[str, Any]
+    publishers: dict[str, Any]
+
+    def publish(self, box: Outbox) -> None:
+        """Publish every message of ``box`` on its topic's publisher, in order."""
+        for topic, msg in box:
+            self.publishers[topic].publish(msg)

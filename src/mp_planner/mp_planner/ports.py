@@ -1,0 +1,89 @@
+"""The planner stage's topics: poses, captures, tracks in; plans, modes, targets out.
+
+Per pursuer: ``plan`` (nav_msgs/Path, at every replan while it does not pursue), ``mode``
+(std_msgs/String: detect, observe, pursue) and ``target`` (std_msgs/Int32, -1: none), both
+latched and published when they change; and ``planner/status`` (diagnostic_msgs/
+DiagnosticArray, every pursuer's mode and target stamped with the decision's sim time) at
+every replan, so that a change is timed by sim time, not by its arrival.
+"""
+
+from typing import Any, Optional
+
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry, Path
+from std_msgs.msg import Int32, Int32MultiArray, String
+
+from mp_msgs_py import conversions as cv, names, qos
+from mp_msgs_py.ports import Outbox, Topic
+from mp_msgs_py.scenario import Scenario
+from mp_planner.coordinator import Decision
+from mp_planner.stage import PlannerConfig, PlannerInputs, PlannerStage
+
+
+class PlannerPorts:
+    """Binds a :class:`PlannerStage` to its topics."""
+
+    def __init__(self, scenario: Scenario, config: PlannerConfig = PlannerConfig()):
+        self.stage = PlannerStage(scenario, config)
+        n = len(scenario.pursuers)
+        self._n = n
+        self._odom = {names.pursuer_topic(i, names.ODOM): i for i in range(n)}
+        self._captures = {names.pursuer_topic(i, names.CAPTURES): i for i in range(n)}
+        self.subscriptions = [
+            *(Topic(t, Odometry, qos.SENSOR_STREAM) for t in self._odom),
+            *(Topic(t, Odometry, qos.EVENTS) for t in self._captures),
+            Topic(names.TRACKS_PARTIAL, Odometry, qos.SENSOR_STREAM),
+            Topic(names.TRACKS_CONFIRMED, Odometry, qos.SENSOR_STREAM),
+            Topic(names.TRACK_EVENTS, Int32MultiArray, qos.SENSOR_STREAM)]
+        self.publications = [
+            *(Topic(names.pursuer_topic(i, leaf), kind, qos.LATCHED_STATE)
+              for leaf, kind in ((names.PLAN, Path), (names.MODE, String),
+                                 (names.TARGET, Int32)) for i in range(n)),
+            Topic(names.PLANNER_STATUS, DiagnosticArray, qos.EVENTS)]
+        self._inputs = PlannerInputs()
+        c = self.stage.coordinator
+        self._published = {i: (c.modes[i], c.targets[i]) for i in range(n)}
+        self.last: Optional[Decision] = None
+
+    def take(self, topic: str, msg: Any) -> None:
+        """Take a pose, a capture, a track estimate or the event counts."""
+        if topic in self._odom:
+            self._inputs.poses[self._odom[topic]] = cv.state_from_odometry(msg)[1]
+        elif topic in self._captures:
+            self._inputs.captures.append(self._captures[topic])
+        elif topic == names.TRACK_EVENTS:
+            self._inputs.events = cv.events_from_msg(msg)
+        else:
+            self._inputs.tracks.append((cv.track_from_msg(msg),
+                                        topic == names.TRACKS_CONFIRMED))
+
+    def initial(self, t: float = 0.0) -> Outbox:
+        """Return every pursuer's mode and target before the first decision."""
+        c = self.stage.coordinator
+        return [*((names.pursuer_topic(i, names.MODE), String(data=c.modes[i]))
+                  for i in range(self._n)),
+                *((names.pursuer_topic(i, names.TARGET), Int32(data=c.targets[i]))
+                  for i in range(self._n)),
+                (names.PLANNER_STATUS, cv.status_to_msg(t, c.modes, c.targets))]
+
+    def step(self, t: float) -> Outbox:
+        """Replan if due at ``t``; return the plans, changed modes and targets, the status."""
+        inputs, self._inputs = self._inputs, PlannerInputs()
+        decision = self.stage.step(t, inputs)
+        if decision is None:
+            return []
+        self.last = decision
+        box: Outbox = []
+        for i, mode in decision.modes.items():
+            if i in decision.plans:
+                box.append((names.pursuer_topic(i, names.PLAN),
+                            cv.path_to_msg(decision.t, decision.plans[i])))
+            target = decision.targets[i]
+            if mode != self._published[i][0]:
+                box.append((names.pursuer_topic(i, names.MODE), String(data=mode)))
+            if target != self._published[i][1]:
+                box.append((names.pursuer_topic(i, names.TARGET), Int32(data=target)))
+            self._published[i] = (mode, target)
+        box.append((names.PLANNER_STATUS, cv.status_to_msg(decision.t, decision.modes,
+                                                           decision.targets)))
+        return box

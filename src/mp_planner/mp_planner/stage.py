@@ -1,0 +1,78 @@
+"""The planner stage: the paper's upper-level controller, for every pursuer at once.
+
+ROS-free. Its inputs are what arrived since the last step: the pursuers' poses, captures,
+track estimates (partial or confirmed) and the tracks' event counts; they are applied in one
+fixed order, so that the outcome does not depend on the order of arrival. When a replan is
+due (:meth:`mp_planner.coordinator.Coordinator.due`) it returns the
+:class:`~mp_planner.coordinator.Decision`: every pursuer's mode, target and plan.
+"""
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+from mp_msgs_py.config import param, StageConfig
+from mp_msgs_py.domain import TrackEstimate, UnicycleState
+from mp_msgs_py.scenario import Scenario
+from mp_planner.coordinator import Coordinator, Decision
+
+
+@dataclass(frozen=True)
+class PlannerConfig(StageConfig):
+    """Parameters of the planner stage (the ``planner`` node's, one to one)."""
+
+    replan_rate: float = param(
+        1.0, 'Replans per simulated second, plus one at once on an event (a track confirmed '
+        'or gaining an event, a capture)', unit='Hz', low=0.01, high=100.0)
+    hypothesis_events: int = param(
+        2, 'Events after which a partial track is hypothesised and observed', low=1,
+        high=100)
+    track_timeout: float = param(
+        1.5, 'A track not updated for this long is forgotten', unit='s', low=0.1,
+        high=600.0)
+    cell_cache: int = param(
+        16, "Decompositions (and their cells' heading intervals) kept between replans, by "
+        'sensor radius and hypotheses; 0 keeps none', low=0, high=100000)
+
+
+@dataclass
+class PlannerInputs:
+    """What arrived since the last step."""
+
+    poses: dict[int, UnicycleState] = field(default_factory=dict)
+    """Pursuer -> its latest pose."""
+    captures: list[int] = field(default_factory=list)
+    """The pursuers that captured a target."""
+    tracks: list[tuple[TrackEstimate, bool]] = field(default_factory=list)
+    """Track estimates, with whether they are confirmed, in order of arrival."""
+    events: Optional[dict[int, int]] = None
+    """The latest event counts (track id -> l), if any arrived."""
+
+
+class PlannerStage:
+    """Keeps the coordinator of a run and asks it to decide when a replan is due."""
+
+    def __init__(self, scenario: Scenario, config: PlannerConfig = PlannerConfig()):
+        self.config = config
+        self.coordinator = Coordinator(scenario, config)
+
+    def step(self, t: float, inputs: Optional[PlannerInputs] = None) -> Optional[Decision]:
+        """Apply ``inputs``; return the decision at ``t`` if a replan is due, else None."""
+        c = self.coordinator
+        notes = []
+        if inputs is not None:
+            for i, pose in sorted(inputs.poses.items()):
+                c.set_pose(i, pose)
+            for i in inputs.captures:
+                track = c.capture(i)
+                if track is not None:
+                    notes.append(f'pursuer_{i} captured its target (track_{track}): back to '
+                                 'detection')
+            for estimate, confirmed in inputs.tracks:
+                c.set_track(estimate, confirmed)
+            if inputs.events is not None:
+                c.set_events(inputs.events)
+        if not c.due(t):
+            return None
+        decision = c.replan(t)
+        decision.notes[:0] = notes
+        return decision

@@ -1,0 +1,98 @@
+"""The pursuit stage's topics (one pursuer): odometry, plan, target, tracks in; cmd_vel out.
+
+Names are relative to the run's namespace (``pursuer_<i>/odom``, ``tracks/confirmed``); the
+node, which lives in ``pursuer_<i>``, resolves them (:func:`resolve`). Besides ``cmd_vel``
+the stage publishes, while it pursues, its planned interception point and path.
+"""
+
+from typing import Any, Optional
+
+from geometry_msgs.msg import PointStamped, Twist
+from nav_msgs.msg import Odometry, Path
+from std_msgs.msg import Int32
+
+from mp_msgs_py import conversions as cv, names, qos
+from mp_msgs_py.ports import Outbox, Topic
+from mp_msgs_py.scenario import Scenario
+from mp_pursuit.pursuer import Command, PursuitConfig
+from mp_pursuit.stage import PursuitInputs, PursuitStage
+
+
+class PursuitPorts:
+    """Binds the :class:`PursuitStage` of pursuer ``index`` to its topics."""
+
+    def __init__(self, scenario: Scenario, index: int, config: PursuitConfig = PursuitConfig()):
+        self.stage = PursuitStage(scenario, index, config)
+        own = names.pursuer_topic
+        self.odom_topic = own(index, names.ODOM)
+        self.cmd_topic = own(index, names.CMD_VEL)
+        self._plan, self._target = own(index, names.PLAN), own(index, names.TARGET)
+        self._point, self._path = own(index, names.INTERCEPT_POINT), own(index,
+                                                                         names.INTERCEPT_PATH)
+        self._others = {own(j, names.ODOM): j for j in range(len(scenario.pursuers))
+                        if j != index}
+        self.subscriptions = [
+            Topic(self.odom_topic, Odometry, qos.SENSOR_STREAM),
+            Topic(self._plan, Path, qos.LATCHED_STATE),
+            Topic(self._target, Int32, qos.LATCHED_STATE),
+            Topic(names.TRACKS_CONFIRMED, Odometry, qos.SENSOR_STREAM),
+            *(Topic(t, Odometry, qos.SENSOR_STREAM) for t in self._others)]
+        self.publications = [Topic(self.cmd_topic, Twist, qos.COMMAND),
+                             Topic(self._point, PointStamped, qos.LATCHED_STATE),
+                             Topic(self._path, Path, qos.LATCHED_STATE)]
+        self._inputs = PursuitInputs()
+        self.last: Optional[Command] = None
+
+    def take(self, topic: str, msg: Any) -> None:
+        """Take odometry (own or another robot's), a plan, a target or a track."""
+        if topic == self.odom_topic:
+            self._inputs.odom = cv.state_from_odometry(msg)
+        elif topic in self._others:
+            self._inputs.others[self._others[topic]] = cv.state_from_odometry(msg)[1]
+        elif topic == self._plan:
+            self._inputs.plan = cv.path_from_msg(msg)
+        elif topic == self._target:
+            self._inputs.target = msg.data
+        else:
+            self._inputs.tracks.append(cv.track_from_msg(msg))
+
+    @property
+    def odom_stamp(self) -> Optional[float]:
+        """The stamp of the latest odometry taken (applied or not), if any."""
+        odom = self._inputs.odom or self.stage.odom
+        return None if odom is None else odom[0]
+
+    def step(self, t: float) -> Outbox:
+        """Return the command at ``t`` (and the interception planned), nothing before odom."""
+        inputs, self._inputs = self._inputs, PursuitInputs()
+        cmd = self.stage.step(t, inputs)
+        self.last = cmd
+        if cmd is None:
+            return []
+        box: Outbox = []
+        if not cmd.stopped and cmd.intercept is not None:
+            x, y, path = cmd.intercept
+            box += [(self._point, _point(t, x, y)), (self._path, cv.path_to_msg(t, path))]
+        v, w = (0.0, 0.0) if cmd.stopped else (cmd.v, cmd.w)
+        box.append((self.cmd_topic, cv.twist_to_msg(v, w)))
+        return box
+
+
+def resolve(node_namespace: str, topic: str) -> str:
+    """Return ``topic`` (relative to the run) as a node in ``node_namespace`` names it.
+
+    The node's own topics stay relative (so ``-r cmd_vel:=...`` remaps them); the others are
+    taken from the run's namespace, the parent of the node's.
+    """
+    own = node_namespace.rstrip('/').rsplit('/', 1)[-1] + '/'
+    if topic.startswith(own):
+        return topic[len(own):]
+    return names.system_topic(node_namespace, topic)
+
+
+def _point(stamp: float, x: float, y: float) -> PointStamped:
+    msg = PointStamped()
+    msg.header.stamp = cv.time_to_msg(stamp)
+    msg.header.frame_id = names.MAP_FRAME
+    msg.point.x, msg.point.y = float(x), float(y)
+    return msg

@@ -1,0 +1,72 @@
+"""The sim stage's topics: ``cmd_vel`` in; clock, odometry, sensing, events, truth out."""
+
+import math
+from typing import Any
+
+from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped, Twist
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+
+from mp_msgs_py import conversions as cv, names, qos
+from mp_msgs_py.ports import Outbox, Topic
+from mp_msgs_py.scenario import Scenario
+from mp_sim.stage import SimConfig, SimInputs, SimOutputs, SimStage
+
+
+class SimPorts:
+    """Binds a :class:`SimStage` to its topics."""
+
+    def __init__(self, scenario: Scenario, config: SimConfig = SimConfig()):
+        self.stage = SimStage(scenario, config)
+        n = len(scenario.pursuers)
+        self._cmd_topics = {names.pursuer_topic(i, names.CMD_VEL): i for i in range(n)}
+        self.subscriptions = [Topic(t, Twist, qos.COMMAND) for t in self._cmd_topics]
+        per = [(names.ODOM, Odometry, qos.SENSOR_STREAM),
+               (names.DETECTIONS, PoseWithCovarianceStamped, qos.SENSOR_STREAM),
+               (names.CAPTURES, Odometry, qos.EVENTS),
+               (names.COLLISIONS, PointStamped, qos.EVENTS)]
+        self.publications = [
+            Topic(names.CLOCK, Clock, qos.CLOCK),
+            *(Topic(names.pursuer_topic(i, leaf), kind, profile)
+              for leaf, kind, profile in per for i in range(n)),
+            Topic(names.GROUND_TRUTH_TARGETS, Odometry, qos.SENSOR_STREAM),
+            Topic(names.TARGET_EXITS, Odometry, qos.EVENTS)]
+        self._inputs = SimInputs()
+        self.rejected = 0
+        """cmd_vel messages refused (non-finite values)."""
+        self.last: SimOutputs | None = None
+
+    def take(self, topic: str, msg: Any) -> None:
+        """Take a pursuer's ``cmd_vel``; a non-finite one is refused and counted."""
+        i = self._cmd_topics[topic]
+        v, w = cv.twist_from_msg(msg)
+        if not (math.isfinite(v) and math.isfinite(w)):
+            self.rejected += 1
+            return
+        self._inputs.commands[i] = (v, w)
+
+    def start(self) -> Outbox:
+        """Return the messages of the state at t = 0."""
+        return self._publish(self.stage.start())
+
+    def step(self, t: float) -> Outbox:
+        """Advance the world one step with the commands taken; return the new state."""
+        inputs, self._inputs = self._inputs, SimInputs()
+        return self._publish(self.stage.step(t, inputs))
+
+    def _publish(self, out: SimOutputs) -> Outbox:
+        self.last = out
+        t = out.t
+        box: Outbox = [(names.CLOCK, cv.clock_msg(t))]
+        box += [(names.pursuer_topic(i, names.ODOM),
+                 cv.odometry_from_state(s, t, names.pursuer_base_frame(i)))
+                for i, s in enumerate(out.pursuers)]
+        box += [(names.GROUND_TRUTH_TARGETS, cv.target_to_msg(s)) for s in out.targets]
+        box += [(names.pursuer_topic(d.sensor, names.DETECTIONS), cv.detection_to_msg(d))
+                for d in out.detections]
+        box += [(names.TARGET_EXITS, cv.target_to_msg(s)) for s in out.exits]
+        box += [(names.pursuer_topic(c.pursuer, names.CAPTURES), cv.capture_to_msg(c, s))
+                for c, s in out.captures]
+        box += [(names.pursuer_topic(c.pursuer, names.COLLISIONS), cv.collision_to_msg(c))
+                for c in out.collisions]
+        return box

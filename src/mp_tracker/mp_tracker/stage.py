@@ -1,0 +1,118 @@
+"""The tracker stage: every sensor's detections in, partial and confirmed tracks out.
+
+ROS-free. Detections are taken as they come; at ``update_rate`` (on the steps a
+:class:`mp_msgs_py.cadence.Cadence` picks, so a node and the in-process runner update on the
+same steps) those stamped up to now are associated, dead tracks are deleted, and the live
+tracks are estimated at now.
+"""
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+from mp_msgs_py.cadence import Cadence
+from mp_msgs_py.config import param, StageConfig
+from mp_msgs_py.domain import Detection, TrackEstimate
+from mp_msgs_py.scenario import Scenario
+from mp_tracker.tracker import CONFIRMED, PARTIAL, TENTATIVE, Tracker, TrackerConfig
+
+FROM_SCENARIO = 0
+"""The value of ``k_confirm``, ``v_max`` and ``sigma`` that takes the scenario's."""
+
+
+@dataclass(frozen=True)
+class TrackerStageConfig(StageConfig):
+    """Parameters of the tracker stage (the ``tracker`` node's, one to one)."""
+
+    update_rate: float = param(10.0, 'Track updates (association, deletion, estimates '
+                               'published) per simulated second', unit='Hz', low=0.1,
+                               high=1000.0)
+    k_confirm: int = param(FROM_SCENARIO, 'Detection events to confirm a track; 0 takes the '
+                           "scenario's tracking.k_confirm", low=0, high=100)
+    v_max: float = param(float(FROM_SCENARIO), 'Speed limit of targets for the kinematic gate;'
+                         " 0 takes the scenario's targets.v_max", unit='m/s', low=0.0,
+                         high=100.0)
+    sigma: float = param(float(FROM_SCENARIO), 'Measurement noise when a detection carries no '
+                         "covariance; 0 takes the scenario's sensing.noise_sigma", unit='m',
+                         low=0.0, high=10.0)
+    gate: float = param(13.8, 'Chi-square fit gate on the Mahalanobis distance, 2 dof (13.8: '
+                        '99.9 %)', low=1.0, high=100.0)
+    event_gap: float = param(1.0, "A sensor's detections further apart are separate events",
+                             unit='s', low=0.01, high=60.0)
+    min_detections: int = param(5, 'Detections an event needs to count', low=1, high=1000)
+    tentative_timeout: float = param(2.0, 'A track with fewer than min_detections detections '
+                                     'dies after this long without one', unit='s', low=0.01,
+                                     high=600.0)
+    exit_margin: float = param(1.0, 'A track is deleted this long after its line left S',
+                               unit='s', low=0.0, high=600.0)
+
+    def tracker_config(self, scenario: Scenario) -> TrackerConfig:
+        """Return the core's configuration: these values, 0s replaced by the scenario's."""
+        return TrackerConfig(
+            k_confirm=self.k_confirm or scenario.k_confirm,
+            v_max=self.v_max or scenario.targets.v_max,
+            sigma=self.sigma or max(scenario.sensing.noise_sigma, 1e-3),
+            gate=self.gate, event_gap=self.event_gap, min_detections=self.min_detections,
+            tentative_timeout=self.tentative_timeout, exit_margin=self.exit_margin)
+
+
+@dataclass
+class TrackerInputs:
+    """Detections that arrived since the last step."""
+
+    detections: list[Detection] = field(default_factory=list)
+
+
+@dataclass
+class TrackerOutputs:
+    """One update: the live tracks by status, estimated at ``t``, and their event counts."""
+
+    t: float
+    partial: list[TrackEstimate]
+    confirmed: list[TrackEstimate]
+    events: dict[int, int]
+    """Track id -> l, for every partial and confirmed track."""
+    notes: list[str] = field(default_factory=list)
+    """What changed, in words, for the log."""
+
+
+class TrackerStage:
+    """Associates detections into tracks and reports them by status at its rate."""
+
+    def __init__(self, scenario: Scenario, config: TrackerStageConfig = TrackerStageConfig()):
+        self.config = config
+        self.tracker = Tracker(config.tracker_config(scenario), scenario.boundary)
+        self._cadence = Cadence(1.0 / config.update_rate)
+        self._pending: list[Detection] = []
+        self._announced: dict[int, str] = {}
+
+    @property
+    def k_confirm(self) -> int:
+        """Events that confirm a track (the scenario's unless overridden)."""
+        return self.tracker.config.k_confirm
+
+    def step(self, t: float, inputs: Optional[TrackerInputs] = None) -> Optional[TrackerOutputs]:
+        """Take ``inputs``; if an update is due at ``t``, update and return the tracks."""
+        if inputs is not None:
+            self._pending += inputs.detections
+        if not self._cadence.due(t):
+            return None
+        # A detection stamped later than now waits for the update at or after its stamp.
+        ready = [d for d in self._pending if d.stamp <= t + 1e-9]
+        self._pending = [d for d in self._pending if d.stamp > t + 1e-9]
+        tr = self.tracker
+        tr.process(ready)
+        out = TrackerOutputs(t, [], [], {})
+        for gone in tr.prune(t):
+            if self._announced.pop(gone.track_id, None) is not None:
+                out.notes.append(f'track_{gone.track_id} deleted (left S or lost)')
+        for status, into in ((PARTIAL, out.partial), (CONFIRMED, out.confirmed)):
+            for track in tr.by_status(status):
+                into.append(track.estimate(t))
+                if self._announced.get(track.track_id) != status:
+                    self._announced[track.track_id] = status
+                    out.notes.append(f'track_{track.track_id} {status}: '
+                                     f'{track.event_count()} of {self.k_confirm} events at '
+                                     f't={t:.2f} s')
+        out.events = {track.track_id: track.event_count() for track in tr.tracks.values()
+                      if tr.status(track) != TENTATIVE}
+        return out
