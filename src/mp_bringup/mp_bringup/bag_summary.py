@@ -1,9 +1,11 @@
 """``bag_summary``: list a bag's topics, counts and duration; export its run to numpy.
 
-Exit codes: 0 ok, 2 the bag cannot be read (the message says which file and why).
+Exit codes: 0 ok (also when the reader of the output stops early, as ``| head`` does), 2 the
+bag cannot be read (the message says which file and why).
 """
 
 import argparse
+import os
 from pathlib import Path
 import sys
 from typing import Optional
@@ -45,16 +47,31 @@ def main(argv: Optional[list[str]] = None) -> int:
         print(f'bag_summary: error: {args.bag}: cannot be read as a rosbag2 bag: {exc}',
               file=sys.stderr)
         return 2
-    print(f'bag: {args.bag}')
-    print(f'duration: {end - start:.3f} s (from {start:.3f} to {end:.3f} s)')
-    print(f'messages: {sum(t.count for t in topics)} on {len(topics)} topics')
+    lines = [f'bag: {args.bag}',
+             f'duration: {end - start:.3f} s (from {start:.3f} to {end:.3f} s)',
+             f'messages: {sum(t.count for t in topics)} on {len(topics)} topics']
     width = max((len(t.topic) for t in topics), default=5)
-    for t in topics:
-        print(f'  {t.topic:<{width}}  {t.count:>8}  {t.msgtype}')
+    lines += [f'  {t.topic:<{width}}  {t.count:>8}  {t.msgtype}' for t in topics]
+    emit('\n'.join(lines))
     if args.npz is not None:
         export_npz(args.bag, args.npz)
-        print(f'wrote {args.npz}')
+        emit(f'wrote {args.npz}')
     return 0
+
+
+def emit(text: str) -> None:
+    """Print ``text``; once the reader has gone (``| head``), drop the rest quietly.
+
+    As POSIX tools do, a closed pipe ends the output without a word; the work that does not
+    go to stdout (the ``--npz`` file) is still done.
+    """
+    try:
+        print(text, flush=True)
+    except BrokenPipeError:
+        # Whatever is still buffered, and every later print, goes nowhere (also at exit).
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
 
 
 if __name__ == '__main__':
