@@ -78,3 +78,13 @@ def test_a_good_parameter_is_taken(tmp_path, ros_domain):
                             '-p', 'marker_rate:=2.0'], tmp_path, ros_domain)
     assert proc.returncode == 0, proc.stderr
     assert 'error' not in proc.stderr
+
+
+def test_a_value_the_node_refuses_itself_is_one_line_and_exit_2(tmp_path, ros_domain):
+    """A rule beyond the descriptor's range (mp_msgs_py.config.ConfigError), same report."""
+    proc = run_node('pursuit', ['-r', '__ns:=/pursuer_0', '-p', 'handover:=4.9'], tmp_path,
+                    ros_domain)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith('pursuit: error: parameter handover: 4.9'), \
+        proc.stderr

@@ -26,6 +26,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from mp_msgs_py.config import ConfigError
 from mp_msgs_py.scenario import ScenarioError
 
 N = TypeVar('N', bound=Node)
@@ -39,7 +40,7 @@ PARAMETER_ERRORS = (InvalidParameterValueException, InvalidParameterTypeExceptio
 """What rclpy raises for a parameter given a value out of its range, of the wrong type, or
 none at all (``--ros-args -p name:=value`` and parameter files)."""
 
-USER_ERRORS = (ScenarioError, ConfigurationError, FileExistsError) + PARAMETER_ERRORS
+USER_ERRORS = (ScenarioError, ConfigurationError, ConfigError, FileExistsError) + PARAMETER_ERRORS
 """Errors that come from the user's input: reported in one line, exit code 2."""
 
 
