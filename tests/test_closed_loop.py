@@ -104,8 +104,7 @@ def test_the_narrative_holds_in_order(paper_run):
     # A sensor is sent to observe only after some target's second detection event.
     first_observe = next(t for t, _, m in changes if m == 'observe')
     per_target = attribute_detections(run, gate=4 * sc.sensing.noise_sigma + 0.05)
-    period = 1.0 / sc.sensing.rate
-    events_then = {tid: detection_events(d[d[:, 0] <= first_observe + 1e-9], period)
+    events_then = {tid: detection_events(d[d[:, 0] <= first_observe + 1e-9])
                    for tid, d in per_target.items()}
     assert max(events_then.values()) >= 2, events_then
     # Each confirmation sends a pursuer at once (the same step), and no pursuit before.

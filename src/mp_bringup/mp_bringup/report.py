@@ -33,7 +33,6 @@ def summarize_run(scenario: Scenario, run: RunData) -> dict:
     """Return the run's figures: targets entered, detected, captured, distances, collisions."""
     gate = max(5.0 * scenario.sensing.noise_sigma, 0.05)
     by_target = attribute_detections(run, gate)
-    period = 1.0 / scenario.sensing.rate
     captures = {c.target_id: c for c in run.captures}
     exits = {e.target_id: e for e in run.exits}
     confirmed = {}
@@ -51,7 +50,7 @@ def summarize_run(scenario: Scenario, run: RunData) -> dict:
             'confirmed': confirmed.get(tid),
             'id': tid, 'entered': float(truth[0, 0]),
             'first_detection': float(dets[0, 0]) if len(dets) else None,
-            'detections': int(len(dets)), 'events': detection_events(dets, period),
+            'detections': int(len(dets)), 'events': detection_events(dets),
             'captured': captures[tid].stamp if tid in captures else None,
             'captured_by': captures[tid].pursuer if tid in captures else None,
             'left': exits[tid].stamp if tid in exits else None})

@@ -12,6 +12,8 @@ import numpy as np
 
 from mp_bringup.bag import messages
 from mp_msgs_py import conversions as cv, names
+from mp_tracker.events import count_events
+from mp_tracker.tracker import TrackerConfig
 
 
 @dataclass
@@ -121,10 +123,10 @@ def attribute_detections(run: RunData, gate: float) -> dict[int, np.ndarray]:
     return out
 
 
-def detection_events(dets: np.ndarray, period: float) -> int:
-    """Count events in one target's detections: runs of samples by one sensor, no gap."""
-    events = 0
-    for sensor in np.unique(dets[:, 1]) if len(dets) else []:
-        t = np.sort(dets[dets[:, 1] == sensor, 0])
-        events += 1 + int(np.sum(np.diff(t) > 1.5 * period))
-    return events
+def detection_events(dets: np.ndarray, event_gap: float = TrackerConfig.event_gap,
+                     min_detections: int = TrackerConfig.min_detections) -> int:
+    """Count one target's detection events by the tracker's rule (:mod:`mp_tracker.events`).
+
+    ``dets`` has rows ``(t, sensor, ...)``; the rule's parameters default to the tracker's.
+    """
+    return count_events(dets[:, 1], dets[:, 0], event_gap, min_detections) if len(dets) else 0
