@@ -5,13 +5,19 @@ line by line behind the node's name and kept in ``<output>/logs``. The run ends 
 simulator finishes (success) or when any node dies or Ctrl-C arrives; then every other node
 is stopped (SIGINT, then SIGTERM, then SIGKILL, each with a deadline), the recorder last so
 that the bag is closed with everything in it. Exit codes: 0 the run completed, 1 a node
-failed, 2 bad input, 130 interrupted.
+failed (or ``--time-limit`` passed), 2 bad input, 130 interrupted.
+
+Each node's executable is found as ``ros2 run`` finds it, in the ament index (a colcon or
+ROS install), else it is the node's module run by this Python (a pip install); never by
+``PATH`` (:func:`executable_command`).
 """
 
 import argparse
 from dataclasses import dataclass, field
+from importlib.metadata import entry_points
 import os
 from pathlib import Path
+import re
 import shutil
 import signal
 import subprocess
@@ -126,11 +132,74 @@ def _ros_value(value: object) -> str:
     return str(value)
 
 
+def installed_executable(package: str, executable: str) -> Optional[str]:
+    """Return ``<prefix>/lib/<package>/<executable>`` as ``ros2 run`` finds it, or None.
+
+    The prefix is the package's in the ament index (``AMENT_PREFIX_PATH``: a colcon
+    install, a ROS install); None when the index does not have the package or the package
+    no such executable there.
+    """
+    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+    try:
+        prefix = get_package_prefix(package)
+    except (PackageNotFoundError, OSError, ValueError):  # OSError: AMENT_PREFIX_PATH unset
+        return None
+    path = Path(prefix) / 'lib' / package / executable
+    return str(path) if path.is_file() and os.access(path, os.X_OK) else None
+
+
+def _distribution_key(name: str) -> str:
+    return re.sub(r'[-_.]+', '_', name).lower()
+
+
+def entry_point_module(package: str, executable: str) -> Optional[str]:
+    """Return the module whose ``main`` the package's console script ``executable`` runs.
+
+    Read from the installed distribution's entry points (setup.py: ``sim =
+    mp_sim.sim_node:main``); None if this Python environment has no such script.
+    """
+    for ep in entry_points(group='console_scripts', name=executable):
+        if ep.dist is None or _distribution_key(ep.dist.name) == _distribution_key(package):
+            return ep.module
+    return None
+
+
+def executable_command(spec: NodeSpec) -> list[str]:
+    """Return the program (and its first arguments) that runs ``spec``'s node.
+
+    The ROS way first: the package's executable in the ament index, where ``ros2 run``
+    finds it. Otherwise (a pip or editable install, as ``scripts/bootstrap.sh`` makes, where
+    the index may be unset or not have the package) the node's module with this Python
+    (``python -m mp_sim.sim_node``; every node module ends in ``sys.exit(main())``). Never a
+    program found on ``PATH``: an unrelated ``sim`` there is never started. An executable
+    given as a path is run as it is.
+
+    Raises:
+        FileNotFoundError: when neither has the executable (the message says where it looked).
+
+    """
+    if os.sep in spec.executable:
+        return [spec.executable]
+    if not spec.package:
+        raise FileNotFoundError(f'node {spec.name!r}: executable {spec.executable!r} has no '
+                                'package to find it in')
+    exe = installed_executable(spec.package, spec.executable)
+    if exe is not None:
+        return [exe]
+    module = entry_point_module(spec.package, spec.executable)
+    if module is not None:
+        return [sys.executable, '-m', module]
+    raise FileNotFoundError(
+        f'node {spec.name!r}: package {spec.package!r} has no executable '
+        f'{spec.executable!r}: not in the ament index (AMENT_PREFIX_PATH='
+        f'{os.environ.get("AMENT_PREFIX_PATH", "")!r}) nor a console script of '
+        f'{sys.executable}')
+
+
 def command_line(spec: NodeSpec) -> list[str]:
-    """Return the command that starts ``spec`` (an executable of this environment)."""
-    exe = shutil.which(spec.executable) or str(Path(sys.executable).parent / spec.executable)
+    """Return the command that starts ``spec`` (see :func:`executable_command`)."""
     node_name = 'pursuit' if spec.namespace else spec.name
-    cmd = [exe, '--ros-args', '-r', f'__node:={node_name}']
+    cmd = [*executable_command(spec), '--ros-args', '-r', f'__node:={node_name}']
     if spec.namespace:
         cmd += ['-r', f'__ns:=/{spec.namespace}']
     for key, value in spec.params.items():
@@ -141,13 +210,17 @@ def command_line(spec: NodeSpec) -> list[str]:
 class Process:
     """A running node whose output is prefixed, shown and logged."""
 
-    def __init__(self, spec: NodeSpec, env: dict, log_dir: Path, out: IO[str]):
+    def __init__(self, spec: NodeSpec, env: dict, log_dir: Path, out: IO[str],
+                 command: Optional[list[str]] = None):
         self.spec = spec
         self.lines: list[str] = []
+        self.command = command_line(spec) if command is None else command
         log_dir.mkdir(parents=True, exist_ok=True)
         self._log = open(log_dir / f'{spec.name}.log', 'w', encoding='utf-8')
+        # The environment is passed through whole: the ROS wheels' bootstrap hook needs
+        # LD_LIBRARY_PATH together with its guard variable.
         self.popen = subprocess.Popen(
-            command_line(spec), env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+            self.command, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT, text=True, bufsize=1, start_new_session=True)
         self._reader = threading.Thread(target=self._pump, args=(out,), daemon=True)
         self._reader.start()
@@ -204,6 +277,11 @@ def run(specs: list[NodeSpec], output: Path, out: IO[str] = sys.stdout,
     env.setdefault('PYTHONUNBUFFERED', '1')
     env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
     env.setdefault('ROS_LOG_DIR', str(output / 'ros_log'))
+    try:
+        commands = [command_line(spec) for spec in specs]  # every one found before any starts
+    except FileNotFoundError as exc:
+        out.write(f'marco_polo: cannot start the run: {exc}\n')
+        return 1
     procs: list[Process] = []
     status = 0
     interrupted = threading.Event()
@@ -211,8 +289,11 @@ def run(specs: list[NodeSpec], output: Path, out: IO[str] = sys.stdout,
     previous_term = signal.signal(signal.SIGTERM, lambda *_: interrupted.set())
     started = time.monotonic()
     try:
-        for spec in specs:
-            procs.append(Process(spec, env, output / 'logs', out))
+        for spec, command in zip(specs, commands):
+            procs.append(Process(spec, env, output / 'logs', out, command))
+            program = command[:command.index('--ros-args')]
+            out.write(f'marco_polo: started {spec.name} (pid {procs[-1].popen.pid}): '
+                      f'{" ".join(program)}\n')
             if spec.name == 'recorder':
                 time.sleep(0.3)  # let it join the graph before the others publish
         while True:
@@ -323,7 +404,8 @@ def main(argv: Optional[list[str]] = None) -> int:
         from mp_bringup.report import write_report
         report = write_report(scenario, bag, output, args.animation)
         print(report.text)
-    print(f'marco_polo: {"run completed" if status == 0 else "run failed"} (exit {status})')
+    outcome = {0: 'run completed', 130: 'run interrupted'}.get(status, 'run failed')
+    print(f'marco_polo: {outcome} (exit {status})')
     return status
 
 
