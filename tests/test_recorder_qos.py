@@ -69,8 +69,9 @@ def test_contract_table_is_what_the_nodes_publish_with(ros_context, tmp_path):
             (node, topic)
         checked.add(topic)
     own = {t for _, t, _ in pubs if t not in RCLPY_OWN}
-    # Nearly every topic is in the table (a new one records as 'unknown', depth 0).
-    assert len(checked & own) >= 0.9 * len(own), sorted(own - checked)
+    # Every topic is in the table (one missing would be recorded as 'unknown', depth 0).
+    assert own <= checked, ("topics missing from mp_bringup/recorder_node.py's contract "
+                            f'table (_PER_PURSUER, _SYSTEM): {sorted(own - checked)}')
     assert {'/clock', '/markers/world', '/pursuer_0/cmd_vel', '/pursuer_0/odom',
             '/tracks/confirmed', '/sim/step_done', '/recorder/progress'} <= checked
 

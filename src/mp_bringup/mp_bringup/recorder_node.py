@@ -57,7 +57,8 @@ _SYSTEM = {
     names.TRACK_EVENTS: qos.SENSOR_STREAM, names.GROUND_TRUTH_TARGETS: qos.SENSOR_STREAM,
     names.TARGET_EXITS: qos.EVENTS, names.WORLD_MARKERS: qos.LATCHED_STATE,
     names.SIM_MARKERS: qos.SENSOR_STREAM, names.TRACK_MARKERS: qos.SENSOR_STREAM,
-    names.PLAN_MARKERS: qos.SENSOR_STREAM, names.SIM_STEP_DONE: qos.LOCKSTEP,
+    names.PLAN_MARKERS: qos.SENSOR_STREAM, names.PLANNER_STATUS: qos.EVENTS,
+    names.SIM_STEP_DONE: qos.LOCKSTEP,
     names.TRACKER_STEP_DONE: qos.LOCKSTEP, names.PLANNER_STEP_DONE: qos.LOCKSTEP,
     names.RECORDER_PROGRESS: qos.LOCKSTEP}
 _ABSOLUTE = {names.CLOCK: qos.CLOCK, '/parameter_events': qos_profile_parameter_events}
