@@ -16,13 +16,13 @@ import time
 
 import numpy as np
 
+from mp_msgs_py.domain import TargetState
 from mp_msgs_py.scenario import load_scenario, ScriptedTarget
 from mp_pursuit.controllers import (
     intercept_command,
     Limits,
     proportional_navigation,
     pure_pursuit,
-    TargetEstimate,
 )
 from mp_pursuit.intercept import solve, Status
 from mp_sim.evaders import draw_entries
@@ -46,8 +46,8 @@ def run_case(sc, controller, limits):
     world = World(sc)
     e = world.evaders[0]
     while not world.finished and 0 not in world.exited:
-        tx, ty = e.position(world.t)
-        est = TargetEstimate(tx, ty, e.vx, e.vy)
+        tx, ty = e.at(world.t)
+        est = TargetState(e.target_id, world.t, tx, ty, e.vx, e.vy)
         v, w = controller(world, est, e)
         events = world.step([v], [w])
         if events.captures:
@@ -80,7 +80,7 @@ def bench_capture(cases: int) -> None:
             targets=dataclasses.replace(base.targets, scripted=(ScriptedTarget(0, x, y, h,
                                                                                v),)))
         e = World(sc).evaders[0]
-        pred = solve(px, py, sc.pursuers[0].theta, 0.5, 1.0, e.x0, e.y0, e.vx, e.vy,
+        pred = solve(px, py, sc.pursuers[0].theta, 0.5, 1.0, e.x, e.y, e.vx, e.vy,
                      e.t_exit)
         if pred.status is not Status.OK:
             continue

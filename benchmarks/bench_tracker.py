@@ -79,7 +79,7 @@ def one_run(seed, clutter, k):
         if best in confirmable:
             delays.append(t_conf - confirmable[best])
         est = tracks[tid].estimate(t_conf)
-        x, y = evaders[best].position(t_conf)
+        x, y = evaders[best].at(t_conf)
         errors.append((math.hypot(est.x - x, est.y - y),
                        math.hypot(est.vx - evaders[best].vx, est.vy - evaders[best].vy)))
     return len(confirmable), len(confirmed & set(confirmable)), false, delays, errors, \

@@ -6,8 +6,9 @@ import math
 import numpy as np
 import pytest
 
+from mp_msgs_py.domain import TargetState
 from mp_msgs_py.scenario import load_scenario, ScriptedTarget
-from mp_pursuit.controllers import intercept_command, Limits, TargetEstimate
+from mp_pursuit.controllers import intercept_command, Limits
 from mp_pursuit.intercept import path_length, path_points, solve, Status
 from mp_sim.evaders import draw_entries
 from mp_sim.kinematics import integrate_unicycle
@@ -151,7 +152,7 @@ def test_closed_loop_capture_at_the_predicted_time():
             targets=dataclasses.replace(sc.targets, scripted=(ScriptedTarget(0, x, y, h, v),)))
         world = World(one)
         e = world.evaders[0]
-        predicted = solve(world.x[0], world.y[0], world.theta[0], V, W, e.x0, e.y0, e.vx,
+        predicted = solve(world.x[0], world.y[0], world.theta[0], V, W, e.x, e.y, e.vx,
                           e.vy, e.t_exit)
         if predicted.status is not Status.OK:
             continue
@@ -165,15 +166,16 @@ def test_closed_loop_capture_at_the_predicted_time():
         ts = np.arange(0.0, predicted.time, 0.001)
         px = np.interp(np.minimum(ts * V, s[-1]), s, pts[:, 0])
         py = np.interp(np.minimum(ts * V, s[-1]), s, pts[:, 1])
-        near = np.hypot(px - (e.x0 + e.vx * ts), py - (e.y0 + e.vy * ts)) < one.capture_threshold
+        near = np.hypot(px - (e.x + e.vx * ts), py - (e.y + e.vy * ts)) < one.capture_threshold
         expected_entry = ts[np.argmax(near)] if near.any() else predicted.time
         while capture is None and not world.finished and 0 not in world.exited:
-            tx, ty = e.position(world.t)
+            tx, ty = e.at(world.t)
             v_cmd, w_cmd, _ = intercept_command(
-                world.x[0], world.y[0], world.theta[0], TargetEstimate(tx, ty, e.vx, e.vy),
+                world.x[0], world.y[0], world.theta[0],
+                TargetState(e.target_id, world.t, tx, ty, e.vx, e.vy),
                 limits, e.t_exit - world.t, handover=0.1)
             events = world.step([v_cmd], [w_cmd])
-            nx, ny = e.position(world.t)
+            nx, ny = e.at(world.t)
             if entry is None and math.hypot(world.x[0] - nx, world.y[0] - ny) < \
                     one.capture_threshold:
                 entry = world.t

@@ -9,10 +9,11 @@ import pytest
 from scipy import stats
 from shapely.geometry import LineString, Point, Polygon
 
+from mp_msgs_py.domain import wrap_angle
 from mp_msgs_py.scenario import load_scenario, RandomTargets, ScriptedTarget, Sensing
-from mp_msgs_py.workspace import exit_time
-from mp_sim.evaders import draw_entries, Evader, perimeter_point, scenario_evaders
-from mp_sim.kinematics import integrate_unicycle, saturate, wrap_angle
+from mp_msgs_py.workspace import exit_time, perimeter_points
+from mp_sim.evaders import draw_entries, Evader, scenario_evaders
+from mp_sim.kinematics import integrate_unicycle, saturate
 from mp_sim.sensing import CLUTTER, sense
 from mp_sim.world import World
 
@@ -86,12 +87,12 @@ def test_exit_time_matches_shapely(boundary, data):
     assert v * t == pytest.approx(d, abs=1e-9)
 
 
-def test_perimeter_point_walks_the_edges():
-    assert perimeter_point(SQUARE, 0.0)[:2] == (0.0, 0.0)
-    x, y, inward = perimeter_point(SQUARE, 15.0)
-    assert (x, y) == pytest.approx((10.0, 5.0)) and inward == pytest.approx(math.pi)
-    x, y, inward = perimeter_point(SQUARE, 35.0)
-    assert (x, y) == pytest.approx((0.0, 5.0)) and inward == pytest.approx(0.0)
+def test_perimeter_points_walk_the_edges():
+    p, inward = perimeter_points(SQUARE, np.array([0.0, 15.0, 35.0, 40.0, 55.0]))
+    np.testing.assert_allclose(p, [[0, 0], [10, 5], [0, 5], [0, 0], [10, 5]], atol=1e-12)
+    assert inward.tolist() == pytest.approx([math.pi / 2, math.pi, 0.0, math.pi / 2, math.pi])
+    one, _ = perimeter_points(SQUARE, 15.0)
+    assert one.tolist() == pytest.approx([10.0, 5.0])
 
 
 @pytest.mark.slow
@@ -106,7 +107,7 @@ def test_entry_distribution_is_the_papers_model():
     rel = []
     for x, y, h, _ in entries:
         s_i = poly.exterior.project(Point(x, y))
-        _, _, inward = perimeter_point(boundary, s_i)
+        inward = float(perimeter_points(boundary, s_i)[1])
         rel.append(math.remainder(h - inward, 2 * math.pi))
     rel = np.array(rel)
     assert np.all(np.abs(rel) <= math.pi / 2 + 1e-12)
@@ -277,4 +278,4 @@ def test_same_seed_same_run_other_seed_other_noise():
 
 def test_evader_position_is_linear():
     e = Evader(0, 2.0, 0.0, 1.0, 0.5, 0.25, 10.0)
-    assert e.position(4.0) == (1.0, 1.5)
+    assert e.at(4.0) == (1.0, 1.5)

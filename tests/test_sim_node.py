@@ -89,7 +89,7 @@ def test_clock_and_detections(ros_context):
     target = scenario_evaders(load_scenario('paper'))[0]
     for d in probe.detections:
         assert round(d.stamp * 10) == pytest.approx(d.stamp * 10, abs=1e-6)  # 10 Hz samples
-        x, y = target.position(d.stamp)
+        x, y = target.at(d.stamp)
         assert math.hypot(d.x - x, d.y - y) < 6 * 0.05
         assert d.covariance == pytest.approx((0.0025, 0.0, 0.0, 0.0025))
     sim.destroy_node()

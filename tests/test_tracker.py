@@ -165,10 +165,11 @@ def test_out_of_order_and_duplicate_detections():
        st.integers(0, 1000))
 @settings(max_examples=15, deadline=None)
 def test_random_tracks_never_split_into_two_confirmed(s, t_enter, speed, seed):
-    from mp_sim.evaders import perimeter_point
+    from mp_msgs_py.workspace import perimeter_points
     sc = load_scenario('paper_open')
     boundary = np.asarray(sc.boundary)
-    x, y, inward = perimeter_point(boundary, s * 40.0 / (2 * math.pi))
+    p, inward = perimeter_points(boundary, s * 40.0 / (2 * math.pi))
+    x, y, inward = float(p[0]), float(p[1]), float(inward)
     heading = inward + (seed % 100 - 50) / 50.0 * 1.2
     tracker, world, labels, _ = run(scenario_with(
         [ScriptedTarget(t_enter, x, y, heading, speed)], seed=seed, k=2), until=100.0)

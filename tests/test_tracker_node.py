@@ -42,7 +42,7 @@ def test_tracker_node_confirms_and_estimates(ros_context):
     for track in confirmed.values():
         target = min(truth.values(), key=lambda e: abs(e.vx - track.vx) + abs(e.vy - track.vy))
         assert (track.vx, track.vy) == pytest.approx((target.vx, target.vy), abs=0.01)
-        x, y = target.position(track.stamp)
+        x, y = target.at(track.stamp)
         assert (track.x, track.y) == pytest.approx((x, y), abs=0.1)
     for n in (sim, tracker, probe):
         n.destroy_node()

@@ -6,6 +6,43 @@ angles radians, counter-clockwise from the x axis.
 
 from dataclasses import dataclass
 import math
+from typing import TypeVar
+
+A = TypeVar('A')
+
+
+def wrap_angle(theta: A) -> A:
+    """Return ``theta`` (a float or a numpy array) wrapped into [-pi, pi)."""
+    return (theta + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class ConstantVelocity:
+    """A point moving on a straight line at constant velocity: at ``(x, y)`` at ``stamp``.
+
+    The one definition of that motion (a target's truth, a track's estimate, an evader's
+    line): the classes that mix it in hold ``stamp``, ``x``, ``y``, ``vx`` and ``vy``.
+    """
+
+    __slots__ = ()
+    stamp: float
+    x: float
+    y: float
+    vx: float
+    vy: float
+
+    def at(self, t: float) -> tuple[float, float]:
+        """Return the position at time ``t`` (on the line, before or after ``stamp``)."""
+        return self.x + self.vx * (t - self.stamp), self.y + self.vy * (t - self.stamp)
+
+    @property
+    def speed(self) -> float:
+        """Return the speed in m/s."""
+        return math.hypot(self.vx, self.vy)
+
+    @property
+    def heading(self) -> float:
+        """Return the direction of motion in radians."""
+        return math.atan2(self.vy, self.vx)
 
 
 @dataclass(frozen=True)
@@ -34,7 +71,7 @@ class Detection:
 
 
 @dataclass(frozen=True)
-class TargetState:
+class TargetState(ConstantVelocity):
     """Ground-truth state of a target (evader) at ``stamp``."""
 
     target_id: int
@@ -43,16 +80,6 @@ class TargetState:
     y: float
     vx: float
     vy: float
-
-    @property
-    def speed(self) -> float:
-        """Return the target's speed in m/s."""
-        return math.hypot(self.vx, self.vy)
-
-    @property
-    def heading(self) -> float:
-        """Return the direction of motion in radians."""
-        return math.atan2(self.vy, self.vx)
 
 
 @dataclass(frozen=True)
@@ -78,7 +105,7 @@ class Collision:
 
 
 @dataclass(frozen=True)
-class TrackEstimate:
+class TrackEstimate(ConstantVelocity):
     """A track's straight-line estimate: position at ``stamp``, velocity, covariances.
 
     ``position_cov`` and ``velocity_cov`` are 2x2 row-major in the map frame.
@@ -92,7 +119,3 @@ class TrackEstimate:
     vy: float
     position_cov: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     velocity_cov: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
-
-    def at(self, t: float) -> tuple[float, float]:
-        """Return the predicted position at time ``t``."""
-        return self.x + self.vx * (t - self.stamp), self.y + self.vy * (t - self.stamp)

@@ -40,6 +40,37 @@ def free_space(boundary: Sequence[Sequence[float]], obstacles: Iterable[Sequence
     return inner.difference(unary_union(grown)) if grown else inner
 
 
+def inside_convex(boundary: Sequence[Sequence[float]], pts: np.ndarray,
+                  eps: float = 1e-9) -> np.ndarray:
+    """Return which points ``pts`` (..., 2) lie in the convex CCW polygon ``boundary``.
+
+    Closed: a point within ``eps`` metres outside an edge (its distance, not a cross
+    product) counts as inside.
+    """
+    a = np.asarray(boundary, dtype=float)
+    d = np.roll(a, -1, axis=0) - a
+    rel = np.asarray(pts, dtype=float)[..., None, :] - a  # (..., edges, 2)
+    cross = d[:, 0] * rel[..., 1] - d[:, 1] * rel[..., 0]
+    return np.all(cross >= -eps * np.hypot(d[:, 0], d[:, 1]), axis=-1)
+
+
+def perimeter_points(boundary: Sequence[Sequence[float]],
+                     s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return the points at arc lengths ``s`` along the boundary and their inward normals.
+
+    ``s`` is measured counter-clockwise from the first vertex (taken modulo the perimeter);
+    the normal is an angle (radians): the left normal of the edge, inward for a CCW polygon.
+    This is where the paper's entry model puts a target, given a uniform ``s``.
+    """
+    a = np.asarray(boundary, dtype=float)
+    b = np.roll(a, -1, axis=0)
+    lengths = np.hypot(*(b - a).T)
+    cum = np.cumsum(lengths)
+    s = np.asarray(s, dtype=float) % cum[-1]
+    i = np.minimum(np.searchsorted(cum, s, side='right'), len(a) - 1)
+    along = s - (cum[i] - lengths[i])
+    d = (b[i] - a[i]) / lengths[i][..., None]
+    return a[i] + along[..., None] * d, np.arctan2(d[..., 0], -d[..., 1])
 
 
 def exit_time(boundary: np.ndarray, x: float, y: float, vx: float, vy: float) -> float:

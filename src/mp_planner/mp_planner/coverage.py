@@ -19,6 +19,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from mp_msgs_py.workspace import inside_convex, perimeter_points
+
 HALF_PI = 0.5 * np.pi
 GAUSS_ORDER = 4
 
@@ -108,16 +110,6 @@ def _corners(boundary: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> np
     return np.concatenate(out, axis=1)
 
 
-def _inside(boundary: np.ndarray, pts: np.ndarray, eps: float = 1e-9) -> np.ndarray:
-    """Return which points lie in the convex CCW polygon (closed, within ``eps``)."""
-    a = np.asarray(boundary, dtype=float)
-    d = np.roll(a, -1, axis=0) - a
-    rel = pts[..., None, :] - a  # (..., edges, 2)
-    cross = d[:, 0] * rel[..., 1] - d[:, 1] * rel[..., 0]
-    scale = np.hypot(d[:, 0], d[:, 1])
-    return np.all(cross >= -eps * scale, axis=-1)
-
-
 def _relative(w: np.ndarray, cos_n: np.ndarray, sin_n: np.ndarray) -> np.ndarray:
     """Return the angle of vectors ``w`` (..., 2) from the inward normal, in (-pi, pi]."""
     return np.arctan2(w[..., 1] * cos_n - w[..., 0] * sin_n,
@@ -151,7 +143,7 @@ def heading_intervals(boundary: np.ndarray, rule: PerimeterRule, centres: np.nda
         for ang in (lo[:, idx], hi[:, idx]):
             touch = rule.points[:, None, :] + tangent[..., None] * np.stack(
                 [np.cos(ang + normal), np.sin(ang + normal)], axis=-1)
-            cands.append(np.where(_inside(boundary, touch), ang, np.nan)[..., None])
+            cands.append(np.where(inside_convex(boundary, touch), ang, np.nan)[..., None])
         # Keep only as many corner slots as the disc with the most corners needs.
         pts = corners[idx]
         order = np.argsort(np.isnan(pts[..., 0]), axis=1, kind='stable')
@@ -228,12 +220,8 @@ def coverage_monte_carlo(boundary: np.ndarray, centres: np.ndarray, radii: np.nd
     a = np.asarray(boundary, dtype=float)
     b = np.roll(a, -1, axis=0)
     lengths = np.hypot(*(b - a).T)
-    s = rng.uniform(0.0, lengths.sum(), samples)
-    edge = np.minimum(np.searchsorted(np.cumsum(lengths), s, side='right'), len(a) - 1)
-    u = (s - (np.cumsum(lengths) - lengths)[edge]) / lengths[edge]
-    start = a[edge] + u[:, None] * (b - a)[edge]
-    d = (b - a)[edge] / lengths[edge, None]
-    heading = np.arctan2(d[:, 0], -d[:, 1]) + rng.uniform(-HALF_PI, HALF_PI, samples)
+    start, inward = perimeter_points(a, rng.uniform(0.0, lengths.sum(), samples))
+    heading = inward + rng.uniform(-HALF_PI, HALF_PI, samples)
     direction = np.stack([np.cos(heading), np.sin(heading)], axis=1)
     # Exit: the first edge half-plane crossed (outward normals of a CCW polygon).
     e = b - a

@@ -2,12 +2,15 @@
 
 All return ``(v, w)`` within the bounds; none keeps state between calls (the pursuit node
 keeps what little it needs), so each can be tested by stepping the simulator's world core.
+A target is a :class:`~mp_msgs_py.domain.ConstantVelocity` point whose ``(x, y)`` is its
+position now.
 """
 
 from dataclasses import dataclass
 import math
 from typing import Sequence
 
+from mp_msgs_py.domain import ConstantVelocity, wrap_angle as wrap
 from mp_pursuit.intercept import Interception, solve, Status
 
 
@@ -20,26 +23,11 @@ class Limits:
     dt: float
 
 
-@dataclass(frozen=True)
-class TargetEstimate:
-    """A target's position at the current time and its constant velocity."""
-
-    x: float
-    y: float
-    vx: float
-    vy: float
-
-
-def wrap(angle: float) -> float:
-    """Return ``angle`` wrapped into [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def _clip(value: float, bound: float) -> float:
     return max(-bound, min(bound, value))
 
 
-def track_target(x: float, y: float, theta: float, target: TargetEstimate, limits: Limits,
+def track_target(x: float, y: float, theta: float, target: ConstantVelocity, limits: Limits,
                  kx: float = 1.0, ky: float = 4.0, k_theta: float = 2.0) -> tuple[float, float]:
     """Kanayama's tracking law on the target's trajectory (reference: its pose and speed).
 
@@ -60,7 +48,7 @@ def track_target(x: float, y: float, theta: float, target: TargetEstimate, limit
     return _clip(v, limits.v_max), _clip(w, limits.w_max)
 
 
-def intercept_command(x: float, y: float, theta: float, target: TargetEstimate,
+def intercept_command(x: float, y: float, theta: float, target: ConstantVelocity,
                       limits: Limits, horizon: float, handover: float,
                       k_heading: float = 4.0) -> tuple[float, float, Interception]:
     """Return ``(v, w, solution)``: follow the minimal-time interception path.
@@ -114,14 +102,14 @@ def follow_waypoints(x: float, y: float, theta: float, waypoints: Sequence[Seque
     return max(0.0, min(limits.v_max, v)), w, reached
 
 
-def pure_pursuit(x: float, y: float, theta: float, target: TargetEstimate, limits: Limits,
+def pure_pursuit(x: float, y: float, theta: float, target: ConstantVelocity, limits: Limits,
                  k_heading: float = 4.0) -> tuple[float, float]:
     """Baseline: full speed, steer at the target's current position."""
     err = wrap(math.atan2(target.y - y, target.x - x) - theta)
     return limits.v_max, _clip(k_heading * err, limits.w_max)
 
 
-def proportional_navigation(x: float, y: float, theta: float, target: TargetEstimate,
+def proportional_navigation(x: float, y: float, theta: float, target: ConstantVelocity,
                             limits: Limits, gain: float = 3.0) -> tuple[float, float]:
     """Baseline: full speed, turn rate N times the line-of-sight rate (plus aim at start)."""
     dx, dy = target.x - x, target.y - y

@@ -9,6 +9,7 @@ out of C_free or into another robot: it steers to the clear heading nearest its 
 direction, and rotates in place when boxed in.
 """
 
+import dataclasses
 from dataclasses import dataclass
 import math
 from typing import Optional, Sequence
@@ -18,15 +19,15 @@ from shapely.prepared import prep
 
 from mp_msgs_py import names
 from mp_msgs_py.config import param, StageConfig
-from mp_msgs_py.domain import TrackEstimate, UnicycleState
+from mp_msgs_py.domain import TrackEstimate, UnicycleState, wrap_angle
 from mp_msgs_py.scenario import PursuerSpec
 from mp_msgs_py.workspace import exit_time, free_space
 from mp_pursuit.controllers import (
     follow_waypoints,
     intercept_command,
     Limits,
-    TargetEstimate,
-    wrap,
+    pure_pursuit,
+    track_target,
 )
 from mp_pursuit.detour import DetourPlanner
 from mp_pursuit.intercept import path_points, Status
@@ -54,6 +55,11 @@ class PursuitConfig(StageConfig):
                             unit='m', low=0.0, high=5.0, read_only=False)
     waypoint_tolerance: float = param(0.1, 'Distance at which a waypoint counts as reached',
                                       unit='m', low=0.01, high=5.0, read_only=False)
+    law: str = param(
+        'intercept', 'How a target is chased: intercept (the minimal-time interception path, '
+        're-solved every step) or pure_pursuit (full speed at where the track is now, around '
+        'obstacles: the greedy baseline); both track the target within handover',
+        choices=('intercept', 'pure_pursuit'))
 
     def period(self, step: float) -> float:
         """Return the time one command is applied for, given the scenario's ``step``."""
@@ -158,7 +164,7 @@ class Pursuer:
         for offset in (0.0, 0.5, -0.5, 1.0, -1.0, 1.5, -1.5, 2.0, -2.0, 2.6, -2.6, math.pi):
             heading = wanted + offset
             if self._safe(s, v, 0.0, heading):
-                err = wrap(heading - s.theta)
+                err = wrap_angle(heading - s.theta)
                 turn = max(-self.spec.w_max, min(self.spec.w_max, 3.0 * err))
                 forward = v * math.cos(err) if abs(err) < math.pi / 4 else 0.0
                 # The robot moves along its current heading while it turns: check that.
@@ -172,7 +178,9 @@ class Pursuer:
             return Command(0.0, 0.0, stopped=f'no fresh estimate of track {self.target}')
         x, y = track.at(now)
         self._goal = (x, y)
-        est = TargetEstimate(x, y, track.vx, track.vy)
+        est = dataclasses.replace(track, stamp=now, x=x, y=y)
+        if self.config.law == 'pure_pursuit':
+            return self._pure_pursuit(s, est)
         horizon = exit_time(self._boundary, x, y, track.vx, track.vy) if \
             self._workspace.covers(Point(x, y)) else 0.0
         v, w, sol = intercept_command(s.x, s.y, s.theta, est, self.limits, horizon,
@@ -187,6 +195,20 @@ class Pursuer:
             out.warning = (f'track {self.target}: no interception can be proven '
                            f'({sol.status.value}): tracking it')
         return out
+
+    def _pure_pursuit(self, s: UnicycleState, est) -> Command:
+        """Chase with the greedy baseline's law: full speed at the track, around obstacles.
+
+        Within ``handover`` it tracks the target as the interception law does, so that a
+        capture holds for the capture timeframe instead of passing by.
+        """
+        if math.hypot(est.x - s.x, est.y - s.y) <= self.config.handover:
+            return Command(*track_target(s.x, s.y, s.theta, est, self.limits))
+        if not self._free_prep.covers(LineString([(s.x, s.y), (est.x, est.y)])):
+            v, w, path = self._detour(s, (est.x, est.y))
+            return Command(v, w, intercept=(est.x, est.y, path))
+        v, w = pure_pursuit(s.x, s.y, s.theta, est, self.limits)
+        return Command(v, w, intercept=(est.x, est.y, [(s.x, s.y), (est.x, est.y)]))
 
     def _detour(self, s: UnicycleState, goal) -> tuple[float, float, list]:
         """Go around obstacles: the shortest route to the goal in C_free, off the robots."""

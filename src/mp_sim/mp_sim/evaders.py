@@ -10,40 +10,30 @@ import math
 
 import numpy as np
 
+from mp_msgs_py.domain import ConstantVelocity
 from mp_msgs_py.scenario import Scenario
-from mp_msgs_py.workspace import exit_time
+from mp_msgs_py.workspace import exit_time, perimeter_points
 
 
 @dataclass(frozen=True)
-class Evader:
-    """A target: enters at ``(x0, y0)`` at ``t_enter``, leaves S at ``t_exit``."""
+class Evader(ConstantVelocity):
+    """A target: enters S at ``(x, y)`` at ``t_enter``, leaves it at ``t_exit``.
+
+    Its line is :meth:`at` (also outside [t_enter, t_exit]).
+    """
 
     target_id: int
     t_enter: float
-    x0: float
-    y0: float
+    x: float
+    y: float
     vx: float
     vy: float
     t_exit: float
 
-    def position(self, t: float) -> tuple[float, float]:
-        """Return the position at time ``t`` (on the line, also outside [t_enter, t_exit])."""
-        dt = t - self.t_enter
-        return self.x0 + self.vx * dt, self.y0 + self.vy * dt
-
-
-def perimeter_point(boundary: np.ndarray, s: float) -> tuple[float, float, float]:
-    """Return the point at arc length ``s`` on the boundary and the inward normal's angle."""
-    a = np.asarray(boundary, dtype=float)
-    b = np.roll(a, -1, axis=0)
-    lengths = np.hypot(*(b - a).T)
-    s = s % lengths.sum()
-    i = int(np.searchsorted(np.cumsum(lengths), s, side='right'))
-    i = min(i, len(a) - 1)
-    start = s - (np.cumsum(lengths)[i] - lengths[i])
-    d = (b[i] - a[i]) / lengths[i]
-    p = a[i] + start * d
-    return float(p[0]), float(p[1]), math.atan2(d[0], -d[1])  # left normal: inward for CCW
+    @property
+    def stamp(self) -> float:
+        """The time its line starts from ``(x, y)``: its entry."""
+        return self.t_enter
 
 
 def draw_entries(boundary: np.ndarray, rng: np.random.Generator, count: int, v_min: float,
@@ -53,7 +43,8 @@ def draw_entries(boundary: np.ndarray, rng: np.random.Generator, count: int, v_m
     perimeter = float(np.hypot(*(np.roll(a, -1, axis=0) - a).T).sum())
     out = []
     for _ in range(count):
-        x, y, inward = perimeter_point(a, rng.uniform(0.0, perimeter))
+        p, inward = perimeter_points(a, rng.uniform(0.0, perimeter))
+        x, y, inward = float(p[0]), float(p[1]), float(inward)
         heading = inward + rng.uniform(-0.5 * math.pi, 0.5 * math.pi)
         out.append((x, y, heading, float(rng.uniform(v_min, v_max))))
     return out

@@ -8,10 +8,7 @@ w, including w = 0, with no division by a small w.
 
 import numpy as np
 
-
-def wrap_angle(theta: np.ndarray) -> np.ndarray:
-    """Return angles wrapped into [-pi, pi)."""
-    return (np.asarray(theta) + np.pi) % (2.0 * np.pi) - np.pi
+from mp_msgs_py.domain import wrap_angle
 
 
 def saturate(v: np.ndarray, w: np.ndarray, v_max: np.ndarray,

@@ -34,8 +34,11 @@ class StepEvents:
 class World:
     """Ground truth of a scenario, advanced by :meth:`step` with each pursuer's (v, w)."""
 
-    def __init__(self, scenario: Scenario, evaders: Optional[Sequence[Evader]] = None):
+    def __init__(self, scenario: Scenario, evaders: Optional[Sequence[Evader]] = None,
+                 captures: bool = True):
         self.scenario = scenario
+        self.captures = captures
+        """Whether targets can be captured (off: a detection-only run, targets never stop)."""
         p = scenario.pursuers
         self.dt = scenario.step
         self.steps = 0
@@ -81,7 +84,7 @@ class World:
         out = []
         for tid in sorted(self.active):
             e = self.active[tid]
-            x, y = e.position(t)
+            x, y = e.at(t)
             out.append(TargetState(tid, t, x, y, e.vx, e.vy))
         return out
 
@@ -94,7 +97,8 @@ class World:
         ev = StepEvents(self.t)
         self._move_pursuers(nx, ny, nth, v, w, ev)
         self._update_targets(ev)
-        self._update_captures(ev)
+        if self.captures:
+            self._update_captures(ev)
         if self.steps % self._sample_every == 0:
             ev.sampled = True
             targets = self.target_states()
@@ -135,7 +139,7 @@ class World:
                 ev.entered.append(e.target_id)
         for tid in [tid for tid, e in self.active.items() if e.t_exit <= t]:
             e = self.active.pop(tid)
-            x, y = e.position(e.t_exit)
+            x, y = e.at(e.t_exit)
             ev.exits.append(TargetState(tid, e.t_exit, x, y, e.vx, e.vy))
             self.exited.add(tid)
             self._close_since.pop(tid, None)
