@@ -409,26 +409,25 @@ ops = st.one_of(
     st.tuples(st.just('events'), st.dictionaries(st.integers(0, 3), st.integers(0, 4))),
     st.tuples(st.just('capture'), st.integers(0, 4)),
     st.tuples(st.just('pose'), st.integers(0, 4), positions, positions, headings),
-    st.tuples(st.just('wait'), st.integers(1, 40)),
 )
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(script=st.lists(ops, min_size=1, max_size=12))
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(script=st.lists(st.tuples(ops, st.integers(0, 40)), min_size=4, max_size=10))
 def test_every_decision_follows_the_rules(script):
-    """Scripted inputs, replans whenever due: modes, targets and plans stay consistent.
+    """Scripted inputs, each followed by some steps, replans whenever due: the rules hold.
 
     Tracked alongside, from the inputs alone: which tracks are confirmed and fresh, captured,
     and hypothesised; a pursuer keeps its target until that target is captured or lost.
     """
-    timeout = 1.5
+    timeout, boundary = 1.5, SCENARIOS['paper_open'].boundary
     c = make_coordinator(track_timeout=timeout)
     poses = home('paper_open')
     place(c, poses)
     k, stamps, confirmed, captured, events = 0, {}, set(), set(), {}
     lines = {}
     previous = dict.fromkeys(range(5), NONE)
-    for op in script + [('wait', 1)]:
+    for op, wait in script:
         t = at_step(k)
         if op[0] == 'track':
             _, tid, conf, x, y, h, s = op
@@ -450,24 +449,23 @@ def test_every_decision_follows_the_rules(script):
         elif op[0] == 'pose':
             poses[op[1]] = UnicycleState(*op[2:])
             c.set_pose(op[1], poses[op[1]])
-        else:
-            for _ in range(op[1]):
-                t = at_step(k)
-                if c.due(t):
-                    d = c.replan(t)
-                    check_consistent(d, 5)
-                    fresh = {tid for tid, s in stamps.items() if t - s <= timeout}
-                    for i, tid in pursuing(d).items():
-                        assert tid in confirmed & fresh and tid not in captured, (i, tid)
-                        # A free pursuer takes a new target; a pursuer keeps its own.
-                        assert previous[i] in (NONE, tid) or previous[i] not in fresh \
-                            or previous[i] in captured, (i, previous[i], tid)
-                    for i, tid in previous.items():
-                        if tid != NONE and tid in fresh and tid not in captured:
-                            assert d.targets[i] == tid, f'pursuer_{i} dropped track_{tid}'
-                    hyps = [tid for tid in fresh - confirmed if events.get(tid, 0) >= 2
-                            and box_exit_time(SCENARIOS['paper_open'].boundary, *lines[tid].at(t),
-                                              lines[tid].vx, lines[tid].vy) > 0]
-                    assert d.hypotheses == len(hyps)
-                    previous = dict(d.targets)
-                k += 1
+        for _ in range(wait + 1):  # this step, and ``wait`` more
+            t = at_step(k)
+            k += 1
+            if not c.due(t):
+                continue
+            d = c.replan(t)
+            check_consistent(d, 5)
+            fresh = {tid for tid, s in stamps.items() if t - s <= timeout}
+            for i, tid in pursuing(d).items():
+                assert tid in confirmed & fresh and tid not in captured, (i, tid)
+                # A free pursuer takes a new target; a pursuer keeps its own.
+                assert previous[i] in (NONE, tid) or previous[i] not in fresh \
+                    or previous[i] in captured, (i, previous[i], tid)
+            for i, tid in previous.items():
+                if tid != NONE and tid in fresh and tid not in captured:
+                    assert d.targets[i] == tid, f'pursuer_{i} dropped track_{tid}'
+            hyps = [tid for tid in fresh - confirmed if events.get(tid, 0) >= 2 and box_exit_time(
+                boundary, *lines[tid].at(t), lines[tid].vx, lines[tid].vy) > 0]
+            assert d.hypotheses == len(hyps)
+            previous = dict(d.targets)
