@@ -9,6 +9,8 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <!-- the launcher finds node executables as ros2 run does -->
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>mp_msgs_py</exec_depend>
   <!-- the in-process runner composes every stage; the launcher starts their nodes -->
   <exec_depend>mp_sim</exec_depend>
@@ -18,6 +20,7 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <!-- rosbags (PyPI): the recorder writes bags without rosbag2_py -->
   <exec_depend>python3-rosbags-pip</exec_depend>
 
