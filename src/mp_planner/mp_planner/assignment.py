@@ -55,6 +55,21 @@ def pick_pursuer(track: TrackEstimate, pursuers: Mapping[int, PursuerInfo],
     return best
 
 
+def nearest_pursuer(track: TrackEstimate,
+                    pursuers: Mapping[int, PursuerInfo]) -> tuple[int, float] | None:
+    """Return ``(pursuer, distance)`` of the pursuer nearest the track now (greedy baseline).
+
+    The greedy strategy's rule: no prediction, only where the track is; ties go to the
+    lowest index, so the choice is deterministic.
+    """
+    best = None
+    for i, p in sorted(pursuers.items()):
+        d = math.hypot(track.x - p.x, track.y - p.y)
+        if best is None or d < best[1]:
+            best = (i, d)
+    return best
+
+
 def plan_free_pursuers(boundary: np.ndarray, free: BaseGeometry,
                        pursuers: Mapping[int, PursuerInfo], all_pursuers: Sequence[PursuerInfo],
                        tracks: Sequence[TrackHypothesis], k: int, weights: Weights,

@@ -17,6 +17,7 @@ from mp_msgs_py.domain import TrackEstimate, UnicycleState
 from mp_msgs_py.scenario import Scenario
 from mp_planner.assignment import (
     hypothesis_of,
+    nearest_pursuer,
     pick_pursuer,
     plan_free_pursuers,
     PursuerInfo,
@@ -124,17 +125,24 @@ class Coordinator:
                 for i, (s, p) in enumerate(zip([self.poses[i] for i in range(len(sc.pursuers))],
                                                sc.pursuers))}
         taken = set(self.assigned.values()) | self.captured
+        strategy = self.config.strategy
         for tid, track in sorted(self.confirmed.items()):
-            if tid in taken:
+            if tid in taken or strategy == 'static':
                 continue
             free = {i: p for i, p in info.items() if i not in self.assigned}
-            pick = pick_pursuer(_at(track, t), free, sc.boundary)
+            if strategy == 'greedy':
+                pick = nearest_pursuer(_at(track, t), free)
+                why = f'{pick[1]:.1f} m away' if pick is not None else ''
+            else:
+                pick = pick_pursuer(_at(track, t), free, sc.boundary)
+                why = f'predicted interception in {pick[1]:.1f} s' if pick is not None else ''
             if pick is not None:
                 self.assigned[pick[0]] = tid
                 out.notes.append(f'track_{tid} confirmed: pursuer_{pick[0]} pursues it '
-                                 f'(predicted interception in {pick[1]:.1f} s)')
+                                 f'({why})')
         hyps, current = [], []
-        for tid, track in sorted(self.partial.items()):
+        # Only the paper's method observes hypothesised tracks (the baselines stay put).
+        for tid, track in sorted(self.partial.items() if strategy == 'paper' else ()):
             if self.events.get(tid, 0) >= self.hypothesis_events:
                 hyp = hypothesis_of(_at(track, t), sc.boundary)
                 if hyp is not None:
@@ -148,7 +156,8 @@ class Coordinator:
         plans = plan_free_pursuers(
             sc.boundary, self._free, free, list(info.values()), hyps, sc.k_coverage,
             self._weights, seen_by(free, current),
-            {i: tid for i, (tid, _) in self._observing.items()}, self.cells) if free else {}
+            {i: tid for i, (tid, _) in self._observing.items()}, self.cells) \
+            if free and strategy == 'paper' else {}
         for i, plan in plans.items():
             if plan.channel.credited and i not in self._observing:
                 tid = min(plan.channel.credited)

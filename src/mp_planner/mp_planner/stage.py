@@ -32,6 +32,12 @@ class PlannerConfig(StageConfig):
     cell_cache: int = param(
         16, "Decompositions (and their cells' heading intervals) kept between replans, by "
         'sensor radius and hypotheses; 0 keeps none', low=0, high=100000)
+    strategy: str = param(
+        'paper', "How the pursuers are used: paper (the paper's method: observe hypothesised "
+        'tracks, re-place for coverage, the shortest predicted interception pursues), static '
+        '(the sensors never move and nobody pursues: detection only), greedy (the nearest '
+        'free pursuer chases each confirmed track; no observers, no coverage term)',
+        choices=('paper', 'static', 'greedy'))
 
 
 @dataclass

@@ -22,6 +22,9 @@ class SimConfig(StageConfig):
     cmd_timeout: float = param(
         0.5, 'A cmd_vel that stopped arriving counts as zero after this long', unit='s',
         low=0.0, high=60.0, read_only=False)
+    captures: bool = param(
+        True, 'Capture a target that stays near a pursuer (false: a detection-only run, as '
+        "the mission benchmark's static strategy: targets cross S to the end)")
 
 
 @dataclass
@@ -52,7 +55,7 @@ class SimStage:
     def __init__(self, scenario: Scenario, config: SimConfig = SimConfig()):
         self.scenario = scenario
         self.config = config
-        self.world = World(scenario)
+        self.world = World(scenario, captures=config.captures)
         self._cmd: dict[int, tuple[float, float, float]] = {}  # i -> (v, w, sim time taken)
 
     @property
