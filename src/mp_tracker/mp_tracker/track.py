@@ -1,11 +1,12 @@
-"""One track: its detections, the straight-line fit, its detection events and hypothesis.
+"""One track: its detections, the straight-line fit and its detection events.
 
 The line is a maximum a posteriori fit of ``p(t) = p_c + v (t - t_c)`` (t_c the mean
 detection time, so position and velocity errors are uncorrelated) with isotropic
 measurement noise sigma^2 and a prior ``v ~ N(0, sigma_v^2 I)`` from the speed limit: one
 detection gives a track whose predicted uncertainty grows as the limit allows, many give a
-tight line. Events are recomputed from each sensor's sorted detection times, so
-out-of-order detections count right; an event needs ``min_detections`` samples.
+tight line. Events follow :mod:`mp_tracker.events` (out-of-order detections count right).
+The fit and the events are kept until the next detection arrives (the associator asks for
+them once per track and sampling instant).
 """
 
 from dataclasses import dataclass, field
@@ -15,7 +16,18 @@ from typing import Optional, Sequence
 import numpy as np
 
 from mp_msgs_py.domain import Detection, TrackEstimate
-from mp_msgs_py.workspace import exit_time
+from mp_msgs_py.hypothesis import hypothesis_band, SIGMAS
+from mp_tracker.events import counted, Event, events
+
+Fit = tuple[np.ndarray, np.ndarray, float, float, float]
+
+
+def instant(stamp: float) -> float:
+    """Return a detection's sampling instant: its stamp to the microsecond.
+
+    Detections of one sensor and instant are one sample (a target gives at most one).
+    """
+    return round(stamp, 6)
 
 
 @dataclass(frozen=True)
@@ -44,7 +56,11 @@ class Track:
     track_id: int
     model: TrackModel
     detections: list[Detection] = field(default_factory=list)
-    _keys: set = field(default_factory=set)
+    _keys: set = field(default_factory=set, repr=False)
+    _samples: set = field(default_factory=set, repr=False)
+    _fit: Optional[Fit] = field(default=None, repr=False)
+    _events: Optional[list[Event]] = field(default=None, repr=False)
+    _last: float = field(default=-math.inf, repr=False)
 
     def add(self, det: Detection) -> bool:
         """Add a detection; a duplicate (same sensor, time, place) is ignored."""
@@ -52,16 +68,28 @@ class Track:
         if key in self._keys:
             return False
         self._keys.add(key)
+        self._samples.add((det.sensor, instant(det.stamp)))
         self.detections.append(det)
+        self._last = max(self._last, det.stamp)
+        self._fit = self._events = None
         return True
+
+    def holds(self, sensor: int, at: float) -> bool:
+        """Return whether the track has a detection of ``sensor`` at the instant ``at``."""
+        return (sensor, instant(at)) in self._samples
 
     @property
     def last_time(self) -> float:
         """Time of the newest detection."""
-        return max(d.stamp for d in self.detections)
+        return self._last
 
-    def fit(self) -> tuple[np.ndarray, np.ndarray, float, float, float]:
+    def fit(self) -> Fit:
         """Return ``(p_c, v, t_c, var_p, var_v)``: the MAP line and its variances."""
+        if self._fit is None:
+            self._fit = self._compute_fit()
+        return self._fit
+
+    def _compute_fit(self) -> Fit:
         t = np.array([d.stamp for d in self.detections])
         xy = np.array([(d.x, d.y) for d in self.detections])
         var = np.array([max(d.covariance[0], 1e-12) if d.covariance[0] > 0 else
@@ -79,28 +107,20 @@ class Track:
         pc, v, tc, var_p, var_v = self.fit()
         return pc + v * (t - tc), var_p + var_v * (t - tc) ** 2
 
-    def events(self) -> list[tuple[int, float, float, int]]:
+    def events(self) -> list[Event]:
         """Return the detection events ``(sensor, start, end, detections)``, by start time."""
-        out = []
-        by_sensor: dict[int, list[float]] = {}
-        for d in self.detections:
-            by_sensor.setdefault(d.sensor, []).append(d.stamp)
-        for sensor, times in by_sensor.items():
-            times.sort()
-            start = prev = times[0]
-            count = 1
-            for t in times[1:]:
-                if t - prev > self.model.event_gap:
-                    out.append((sensor, start, prev, count))
-                    start, count = t, 0
-                prev = t
-                count += 1
-            out.append((sensor, start, prev, count))
-        return sorted(out, key=lambda e: e[1])
+        if self._events is None:
+            self._events = events([d.sensor for d in self.detections],
+                                  [d.stamp for d in self.detections], self.model.event_gap)
+        return self._events
+
+    def counted_events(self) -> list[Event]:
+        """Return the events with at least ``min_detections`` detections."""
+        return counted(self.events(), self.model.min_detections)
 
     def event_count(self) -> int:
         """Return l: the events with at least ``min_detections`` detections."""
-        return sum(1 for e in self.events() if e[3] >= self.model.min_detections)
+        return len(self.counted_events())
 
     def estimate(self, t: float) -> TrackEstimate:
         """Return the estimate at time ``t`` as the contract's plain type."""
@@ -111,24 +131,10 @@ class Track:
                              float(v[1]), (vp, 0.0, 0.0, vp), (var_v, 0.0, 0.0, var_v))
 
     def hypothesis(self, t: float, boundary: Sequence[Sequence[float]],
-                   sigmas: float = 2.0) -> Optional[tuple[list[tuple[float, float]], float]]:
-        """Return the rest of the line inside S from time ``t``, and its half-width.
+                   sigmas: float = SIGMAS) -> Optional[tuple[list[tuple[float, float]], float]]:
+        """Return the band of :func:`mp_msgs_py.hypothesis.hypothesis_band` as (points, width).
 
-        The half-width is ``sigmas`` standard deviations of the position at the far end
-        (a band around the line, which is what the planner grows into a C-target). None
-        when the predicted position has left S.
+        Kept for the node's markers until they call ``hypothesis_band`` themselves.
         """
-        est = self.estimate(t)
-        leave = exit_time(np.asarray(boundary), est.x, est.y, est.vx, est.vy)
-        if not math.isfinite(leave) or not _inside(boundary, est.x, est.y):
-            return None
-        far = (est.x + est.vx * leave, est.y + est.vy * leave)
-        _, var_far = self.predict(t + leave)
-        return [(est.x, est.y), far], sigmas * math.sqrt(var_far)
-
-
-def _inside(boundary: Sequence[Sequence[float]], x: float, y: float) -> bool:
-    a = np.asarray(boundary, dtype=float)
-    d = np.roll(a, -1, axis=0) - a
-    cross = d[:, 0] * (y - a[:, 1]) - d[:, 1] * (x - a[:, 0])
-    return bool(np.all(cross >= -1e-9))
+        band = hypothesis_band(self.estimate(t), boundary, sigmas=sigmas)
+        return None if band is None else (list(band.points), band.half_width)

@@ -1,31 +1,30 @@
 """Track-before-detect: detections from several sensors into partial and confirmed tracks.
 
-The pipeline follows Stone Soup's split:
+The tracker composes the parts of Stone Soup's split, each in its own module:
 
-- **associator**: the detections of one sampling instant and one sensor are assigned to the
-  tracks by global nearest neighbour (an optimal assignment, scipy's Hungarian solver) on
-  ``d^2 + ln det S``, within two gates: the fit (Mahalanobis ``d^2`` of the detection
-  against the track's predicted position, chi-square 2 dof) and the kinematic limit (no
-  faster than ``v_max`` from the track's nearest detection in time, noise allowed). A track
-  takes at most one detection per sensor and instant; overlapping discs give it several.
-- **initiator**: a detection left unassigned starts a tentative track.
-- **deleter**: a track whose line has left S (its prediction crossed the boundary, with
-  ``exit_margin``) or a track without ``min_detections`` detections and no new one for
-  ``tentative_timeout`` is deleted.
+- :mod:`~mp_tracker.hypothesiser`: the fit gate (chi-square on the Mahalanobis ``d^2``) and
+  the kinematic reach gate, cost ``d^2 + ln det S``;
+- :mod:`~mp_tracker.associator`: global nearest neighbour (an optimal assignment) of the
+  detections of one sampling instant and one sensor; a track takes at most one detection
+  per sensor and instant, so overlapping discs give it several;
+- :mod:`~mp_tracker.initiator`: a detection left unassigned starts a tentative track;
+- :mod:`~mp_tracker.deleter`: a track whose line has left S, a tentative one idle for
+  ``tentative_timeout``, or one without support for longer than its evidence allows.
 
 Status: ``tentative`` (no event counted yet), ``partial`` (0 < l < k), ``confirmed`` (l >= k);
-a track keeps its id from its first detection.
+a track keeps its id from its first detection. Detections may come in any order and
+repeated: a repeat is dropped, and each instant and sensor is associated once.
 """
 
 from dataclasses import dataclass
-import math
 from typing import Iterable, Sequence
 
-import numpy as np
-from scipy.optimize import linear_sum_assignment
-
 from mp_msgs_py.domain import Detection
-from mp_tracker.track import _inside, Track, TrackModel
+from mp_tracker.associator import GnnAssociator
+from mp_tracker.deleter import Deleter
+from mp_tracker.hypothesiser import Hypothesiser
+from mp_tracker.initiator import Initiator
+from mp_tracker.track import instant, Track, TrackModel
 
 TENTATIVE, PARTIAL, CONFIRMED = 'tentative', 'partial', 'confirmed'
 
@@ -42,6 +41,12 @@ class TrackerConfig:
     min_detections: int = 5  # a pass gives dozens; five clutter points in a row are rare
     tentative_timeout: float = 2.0
     exit_margin: float = 1.0
+    # Without support (a counted event's detection), a partial or confirmed track lives
+    # support_base + support_per_detection * (detections in its events) s, at most
+    # support_max s: see mp_tracker.deleter for why these values.
+    support_base: float = 10.0
+    support_per_detection: float = 1.0
+    support_max: float = 120.0
 
     @classmethod
     def for_scenario(cls, scenario, **overrides) -> 'TrackerConfig':
@@ -58,9 +63,15 @@ class Tracker:
         self.boundary = [tuple(p) for p in boundary]
         self.model = TrackModel(config.sigma, config.v_max, config.event_gap,
                                 config.min_detections)
+        self.hypothesiser = Hypothesiser(config.gate, config.v_max, config.sigma)
+        self.associator = GnnAssociator(self.hypothesiser)
+        self.initiator = Initiator(self.model)
+        self.deleter = Deleter(
+            tuple(self.boundary), config.min_detections, config.event_gap,
+            config.tentative_timeout, config.exit_margin, config.support_base,
+            config.support_per_detection, config.support_max)
         self.tracks: dict[int, Track] = {}
         self.deleted: list[Track] = []
-        self._next_id = 0
         self.confirmed_at: dict[int, float] = {}
         self._seen: set = set()
 
@@ -72,7 +83,7 @@ class Tracker:
         return PARTIAL if l > 0 else TENTATIVE
 
     def process(self, detections: Iterable[Detection]) -> None:
-        """Associate detections (grouped by sampling instant, oldest first)."""
+        """Associate detections (grouped by sampling instant and sensor, oldest first)."""
         # One assignment per sampling instant and sensor: a target inside two overlapping
         # discs is seen twice at once, and both detections belong to its track.
         groups: dict[tuple[float, int], list[Detection]] = {}
@@ -81,60 +92,27 @@ class Tracker:
             if key in self._seen:
                 continue  # a duplicate (re-sent or recorded twice): nothing new
             self._seen.add(key)
-            groups.setdefault((round(d.stamp, 6), d.sensor), []).append(d)
+            groups.setdefault((instant(d.stamp), d.sensor), []).append(d)
         for t, sensor in sorted(groups):
-            self._associate(t, groups[(t, sensor)])
+            self._update(t, groups[(t, sensor)])
 
-    def _associate(self, t: float, dets: list[Detection]) -> None:
+    def _update(self, t: float, dets: list[Detection]) -> None:
         tracks = list(self.tracks.values())
-        cost = np.full((len(dets), len(tracks)), np.inf)
-        for j, track in enumerate(tracks):
-            mean, var = track.predict(t)
-            last = min(track.detections, key=lambda d: abs(d.stamp - t))
-            reach = self.config.v_max * abs(t - last.stamp) + 4.0 * math.sqrt(
-                2.0) * self.config.sigma
-            for i, d in enumerate(dets):
-                r = max(d.covariance[0], self.config.sigma ** 2)
-                s = var + r
-                d2 = ((d.x - mean[0]) ** 2 + (d.y - mean[1]) ** 2) / s
-                if d2 > self.config.gate or math.hypot(d.x - last.x, d.y - last.y) > reach:
-                    continue
-                if any(o.sensor == d.sensor and abs(o.stamp - t) < 1e-9
-                       for o in track.detections[-20:]):
-                    continue  # it has this sensor's detection of this instant already
-                cost[i, j] = d2 + 2.0 * math.log(s)
-        assigned = set()
-        if tracks and dets:
-            big = 1e9
-            rows, cols = linear_sum_assignment(np.where(np.isfinite(cost), cost, big))
-            for i, j in zip(rows, cols):
-                if cost[i, j] < big:
-                    tracks[j].add(dets[i])
-                    assigned.add(i)
-        for i, d in enumerate(dets):
-            if i not in assigned:
-                track = Track(self._next_id, self.model)
-                track.add(d)
-                self.tracks[track.track_id] = track
-                self._next_id += 1
+        assigned = self.associator.associate(tracks, dets, t)
+        for i, track in assigned.items():
+            track.add(dets[i])
+        for track in self.initiator.initiate(d for i, d in enumerate(dets)
+                                             if i not in assigned):
+            self.tracks[track.track_id] = track
         for track in tracks:
             if track.track_id not in self.confirmed_at and self.status(track) == CONFIRMED:
                 self.confirmed_at[track.track_id] = t
 
     def prune(self, now: float) -> list[Track]:
         """Delete tracks that cannot be real any more; return them."""
-        gone = []
-        for tid, track in list(self.tracks.items()):
-            if len(track.detections) < self.config.min_detections:
-                if now - track.last_time > self.config.tentative_timeout:
-                    gone.append(tid)
-                continue
-            est = track.estimate(now)
-            ahead = track.estimate(now - self.config.exit_margin)
-            if not _inside(self.boundary, ahead.x, ahead.y) and \
-                    not _inside(self.boundary, est.x, est.y):
-                gone.append(tid)
-        out = [self.tracks.pop(tid) for tid in gone]
+        out = self.deleter.delete_tracks(list(self.tracks.values()), now)
+        for track in out:
+            del self.tracks[track.track_id]
         self.deleted += out
         return out
 
