@@ -130,6 +130,7 @@ ROS_PACKAGES = {'rclpy', 'ament_index_python', 'builtin_interfaces', 'rcl_interf
 """ROS packages whose Python module is the package itself (their rosdep key is the name)."""
 
 ROSDEP_KEYS = {
+    'distributed': 'python3-distributed-pip',  # from PyPI (Dask): rosdep's pip key
     'matplotlib': 'python3-matplotlib',
     'networkx': 'python3-networkx',
     'numpy': 'python3-numpy',

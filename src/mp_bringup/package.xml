@@ -23,6 +23,12 @@
   <exec_depend>python3-yaml</exec_depend>
   <!-- rosbags (PyPI): the recorder writes bags without rosbag2_py -->
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- the mission benchmark: intervals (scipy.stats), the bounds' geometry, progress bar,
+       and a Dask distributed cluster as its executor (PyPI) -->
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-shapely</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-distributed-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
