@@ -235,6 +235,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument('--figures', type=Path, default=Path('docs/benchmark'),
                         help='folder of the figures (written with --readme)')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
+    parser.add_argument('--report-only', action='store_true',
+                        help='run nothing: tabulate the rows of these jobs already in the '
+                        'results file (a sweep still running, or stopped)')
     args = parser.parse_args(argv)
     suites = ['default'] if args.quick else _names(args.suites, SUITES, 'suite')
     strategies = _names(args.strategies, STRATEGIES, 'strategy')
@@ -248,6 +251,12 @@ def main(argv: Optional[list[str]] = None) -> int:
     placements = PlacementCache(args.results.parent / 'placements.json')
     jobs = make_jobs([SUITES[s] for s in suites], strategies, scenarios, placements)
     client = executor = None
+    if args.report_only:
+        done = read_rows(args.results)
+        rows = [done[j.key] for j in jobs if done.get(j.key, {}).get('spec') == j.spec]
+        print(report.tables(rows, {**machine(), 'elapsed': 0.0, 'jobs': len(jobs),
+                                   'workers': 0}))
+        return 0
     if args.dask is not None:
         from distributed import Client, LocalCluster
 
