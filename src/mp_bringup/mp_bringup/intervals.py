@@ -25,7 +25,8 @@ def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float, float]:
     p = k / n
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return p, max(0.0, centre - half), min(1.0, centre + half)
+    # Rounding must not leave p outside its own interval (at k = 0 or k = n).
+    return p, min(p, max(0.0, centre - half)), max(p, min(1.0, centre + half))
 
 
 def mean_t(values: Sequence[float], level: float = 0.95) -> tuple[float, float, float]:

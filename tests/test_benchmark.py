@@ -1,0 +1,142 @@
+"""The mission benchmark end to end on a tiny suite, its intervals and its README section."""
+
+from concurrent.futures import ProcessPoolExecutor
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from mp_bringup import benchmark_report as report
+from mp_bringup.benchmark import make_jobs, read_rows, sweep
+from mp_bringup.intervals import bootstrap_ratio, mean_t, wilson
+from mp_bringup.suites import Family, Suite
+
+TINY = Suite('default', Family('tiny', rate=0.15, max_count=2, t_end=10.0, duration=30.0), 2,
+             'a tiny suite for the tests')
+"""Two 30 s scenarios on the paper's map (named ``default`` so the tables pick it)."""
+STRATEGIES = ['paper', 'entry-bound']
+
+
+def _same(rows_a, rows_b) -> None:
+    strip = [{k: v for k, v in r.items() if k != 'wall'} for r in rows_a]
+    assert strip == [{k: v for k, v in r.items() if k != 'wall'} for r in rows_b]
+
+
+class StopSweepError(Exception):
+    """The sweep interrupted after its first row."""
+
+
+@pytest.fixture(scope='module')
+def reference(tmp_path_factory):
+    jobs = make_jobs([TINY], STRATEGIES)
+    path = tmp_path_factory.mktemp('bench') / 'results.jsonl'
+    with ProcessPoolExecutor(2) as pool:
+        rows = sweep(jobs, path, pool, progress=False)
+    return jobs, rows
+
+
+def test_a_sweep_gives_one_row_per_scenario_and_strategy(reference):
+    jobs, rows = reference
+    assert [(r['suite'], r['seed'], r['strategy']) for r in rows] == [j.key for j in jobs]
+    assert len(rows) == 4
+    for r in rows:
+        assert r['targets'], 'the tiny suite has targets in every scenario'
+        for t in r['targets']:
+            assert t['entered'] <= 10.0 and (t['captured'] is None or t['captured'] <= 30.0)
+
+
+def test_an_interrupted_sweep_resumes_with_the_same_rows(reference, tmp_path):
+    jobs, rows = reference
+    path = tmp_path / 'results.jsonl'
+
+    def stop(row):
+        raise StopSweepError
+
+    with ProcessPoolExecutor(1) as pool:
+        with pytest.raises(StopSweepError):
+            sweep(jobs, path, pool, progress=False, on_row=stop)
+        kept = path.read_text().splitlines()
+        assert 1 <= len(kept) < len(jobs)
+        resumed = sweep(jobs, path, pool, progress=False)
+        _same(rows, resumed)
+        assert len(path.read_text().splitlines()) == len(jobs)  # nothing done twice
+        # A row whose job changed is run again (and only that one).
+        first = json.loads(kept[0])
+        stale = {**first, 'spec': 'changed'}
+        path.write_text(path.read_text() + json.dumps(stale) + '\n')
+        again = sweep(jobs, path, pool, progress=False)
+    _same(rows, again)
+    assert len(path.read_text().splitlines()) == len(jobs) + 2
+    assert len(read_rows(path)) == len(jobs)
+
+
+def test_a_dask_cluster_gives_the_same_rows(reference, tmp_path):
+    distributed = pytest.importorskip('distributed')
+    jobs, rows = reference
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        got = sweep(jobs, tmp_path / 'results.jsonl', client.get_executor(), progress=False)
+    _same(rows, got)
+
+
+def test_the_tables_figures_and_readme_section(reference, tmp_path):
+    _, rows = reference
+    text = report.tables(rows, {'commit': 'abc1234', 'cores': 2, 'python': '3.11',
+                                'platform': 'Linux', 'processor': 'x86_64', 'elapsed': 1.0,
+                                'jobs': 4, 'workers': 2})
+    assert '`paper`' in text and '`entry-bound`' in text and 'abc1234' in text
+    figures = report.figures(rows, tmp_path / 'fig')
+    assert all(f.stat().st_size > 1000 for f in figures)
+    readme = tmp_path / 'README.md'
+    readme.write_text("# X\n\n## The main job: the paper's run\n\ntext\n\n## Layout\n\nmore\n")
+    report.write_readme(readme, text, figures)
+    once = readme.read_text()
+    assert once.index('## The main job') < once.index('## Mission benchmark') < \
+        once.index('## Layout')
+    report.write_readme(readme, text, figures)
+    assert readme.read_text() == once  # regenerated in place, not appended
+    report.write_readme(readme, 'new table', figures)
+    assert 'new table' in readme.read_text() and text not in readme.read_text()
+
+
+def test_the_model_check_compares_with_the_predicted_coverage():
+    rows = [{'suite': 'default', 'strategy': 'static', 'seed': i, 'predicted': {
+        '1': 0.5, '2': 0.2, '3': 0.0}, 'targets': [
+        {'left': 10.0, 'sensors_all': s, 'events_all': s} for s in ([1, 2] if i % 2 else
+                                                                    [0, 0])]}
+        for i in range(50)]
+    by_k = {c['k']: c for c in report.model_check(rows)}
+    assert by_k[1]['measured'][0] == pytest.approx(0.5) and by_k[1]['z'] == pytest.approx(0.0)
+    assert by_k[2]['measured'][0] == pytest.approx(0.25)
+    assert by_k[2]['z'] == pytest.approx((0.25 - 0.2) / math.sqrt(0.2 * 0.8 / 100))
+
+
+@pytest.mark.parametrize('n,p', [(10, 0.1), (40, 0.2), (100, 0.5), (200, 0.03)])
+def test_wilson_covers_the_true_fraction_95_percent_of_the_time(n, p):
+    # Exact coverage over the binomial distribution (not a simulation).
+    cover = sum(stats.binom.pmf(k, n, p) for k in range(n + 1)
+                if wilson(k, n)[1] <= p <= wilson(k, n)[2])
+    assert 0.92 < cover < 0.99
+
+
+def test_wilson_known_values_and_symmetry():
+    assert wilson(0, 10)[2] == pytest.approx(0.2775, abs=1e-4)  # the textbook 0/10 bound
+    for k in range(11):
+        p, lo, hi = wilson(k, 10)
+        q, lo2, hi2 = wilson(10 - k, 10)
+        assert lo == pytest.approx(1 - hi2) and lo <= p <= hi
+
+
+def test_t_interval_and_bootstrap_cover_their_targets():
+    rng = np.random.default_rng(1)
+    hits = sum(lo <= 3.0 <= hi for lo, hi in
+               (mean_t(rng.normal(3.0, 2.0, 6))[1:] for _ in range(4000)))
+    assert abs(hits / 4000 - 0.95) < 0.015
+    den = rng.integers(1, 6, 50)
+    assert bootstrap_ratio(2 * den, den) == pytest.approx((2.0, 2.0, 2.0))
+    num = rng.binomial(den, 0.4)
+    ratio, lo, hi = bootstrap_ratio(num, den)
+    assert ratio == pytest.approx(num.sum() / den.sum()) and lo < ratio < hi
