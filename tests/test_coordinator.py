@@ -241,6 +241,22 @@ def test_a_confirmed_track_gets_the_fastest_interceptor(thetas, x, y, heading, s
     assert times[i] <= min(times) + 1e-6, f'pursuer_{i} ({times[i]:.3f} s), times {times}'
 
 
+@pytest.mark.xfail(strict=True, raises=ValueError, reason='a confirmed track with zero velocity '
+                   'never leaves S: pick_pursuer passes horizon = inf to intercept.solve, whose '
+                   'np.arange(0, inf, step) raises "Maximum allowed size exceeded" (at 1e-6 m/s '
+                   'the replan takes seconds: a 2e6-sample scan per pursuer)')
+def test_a_stationary_confirmed_track_gets_the_fastest_interceptor():
+    poses = home('paper_open')
+    c = make_coordinator()
+    place(c, poses)
+    track = TrackEstimate(1, 0.0, 7.0, 5.0, 0.0, 0.0)
+    c.set_track(track, True)
+    chosen = pursuing(c.replan(0.0))
+    times = [brute_time(p.x, p.y, p.theta, 7.0, 5.0, 0.0, 0.0, 60.0) for p in poses]
+    assert list(chosen.values()) == [1]
+    assert times[next(iter(chosen))] <= min(times) + 1e-6
+
+
 @pytest.mark.parametrize('seed', range(4))
 def test_one_pursuer_per_target_kept_until_captured(seed):
     sc = SCENARIOS['paper_open']
