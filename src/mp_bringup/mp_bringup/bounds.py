@@ -16,8 +16,8 @@ the meeting point is in C_free or within the capture threshold of it. Both lengt
 bounds of a feasible path's, so obstacles never make a leg look slower than it can be.
 
 - :func:`entry_bound`: a target counts when *some* pursuer, leaving its initial pose when
-  the target enters, reaches it (pursuers may be used for several targets at once: the
-  simple, optimistic bound).
+  the target enters, reaches it (a pursuer may count for several targets at once, but
+  always from its initial pose).
 - :func:`assignment_bound`: each pursuer takes a *sequence* of targets, one at a time, each
   leg from where the last capture left it; the sequences (which pursuer takes which targets
   in which order) maximise the number captured. Exact search: per pursuer, a label-setting
@@ -25,6 +25,11 @@ bounds of a feasible path's, so obstacles never make a leg look slower than it c
   earlier can ride along the last target's line, which is slower than the pursuer, so the
   earlier label dominates, up to the heading), then a set-packing over the pursuers of the
   disjoint target sets they can take.
+
+Neither bound contains the other: the entry bound shares pursuers between targets, the
+assignment bound moves them (a pursuer left in the middle of S by one capture may reach a
+target that none reaches from the initial poses). Both leave a pursuer where it is until
+it has a target: a strategy that positions idle pursuers better could beat them.
 """
 
 from dataclasses import dataclass
