@@ -23,7 +23,7 @@ import platform
 import subprocess
 import sys
 import time
-from typing import Callable, Iterable, Optional, Sequence
+from typing import Any, Callable, Iterable, Optional, Sequence
 
 from tqdm import tqdm
 
@@ -201,6 +201,24 @@ def machine() -> dict:
             'platform': platform.platform(terse=True), 'processor': platform.machine()}
 
 
+def sweep_log(results: Path) -> Path:
+    """Return the file where each invocation that ran jobs notes how long it took."""
+    return results.with_name(results.stem + '.sweeps.jsonl')
+
+
+def read_sweeps(path: Path) -> list[dict]:
+    """Return the invocations noted in a sweep log (none if there is no log)."""
+    if not path.is_file():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def _workers(args: argparse.Namespace) -> Any:
+    if args.dask is not None:
+        return 'dask'
+    return args.workers or os.cpu_count()
+
+
 def _names(text: str, known: Iterable[str], what: str) -> list[str]:
     names = [n.strip() for n in text.split(',') if n.strip()]
     wrong = [n for n in names if n not in known]
@@ -255,7 +273,8 @@ def main(argv: Optional[list[str]] = None) -> int:
         done = read_rows(args.results)
         rows = [done[j.key] for j in jobs if done.get(j.key, {}).get('spec') == j.spec]
         print(report.tables(rows, {**machine(), 'elapsed': 0.0, 'jobs': len(jobs),
-                                   'workers': 0}))
+                                   'workers': 0, 'sweeps': read_sweeps(
+                                       sweep_log(args.results))}))
         return 0
     if args.dask is not None:
         from distributed import Client, LocalCluster
@@ -264,6 +283,9 @@ def main(argv: Optional[list[str]] = None) -> int:
         executor = client.get_executor()
     elif args.workers is not None:
         executor = ProcessPoolExecutor(max_workers=args.workers)
+    before = read_rows(args.results)
+    pending = sum(before.get(j.key, {}).get('spec') != j.spec for j in jobs)
+    log = sweep_log(args.results)
     try:
         rows = sweep(jobs, args.results, executor, progress=not args.no_progress)
     except KeyboardInterrupt:
@@ -271,13 +293,19 @@ def main(argv: Optional[list[str]] = None) -> int:
               'the same command again to resume)', file=sys.stderr)
         return 130
     finally:
+        if pending:  # how long the sweep took, for the tables (interrupted ones too)
+            with log.open('a') as f:
+                f.write(json.dumps({'elapsed': time.perf_counter() - started,
+                                    'pending': pending, 'done': len(read_rows(args.results)),
+                                    'workers': _workers(args), 'commit': machine()['commit']})
+                        + '\n')
         if executor is not None and client is None:
             executor.shutdown(wait=False, cancel_futures=True)
         if client is not None:
             client.close()
     elapsed = time.perf_counter() - started
-    info = {**machine(), 'elapsed': elapsed, 'jobs': len(jobs),
-            'workers': args.workers or (os.cpu_count() if args.dask is None else 'dask')}
+    info = {**machine(), 'elapsed': elapsed, 'jobs': len(jobs), 'workers': _workers(args),
+            'sweeps': read_sweeps(log)}
     text = report.tables(rows, info)
     print(text)
     if args.readme is not None:

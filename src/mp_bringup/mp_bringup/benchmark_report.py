@@ -147,12 +147,16 @@ def tables(rows: Sequence[dict], info: dict) -> str:
     strategies = [name for name in STRATEGIES if any(k[1] == name for k in s)]
     lines = []
     walls = [r['wall'] for r in rows]
+    sweeps = info.get('sweeps') or []
     lines.append(
         f"Measured at commit `{info.get('commit')}` on {info.get('cores')} cores "
         f"({info.get('processor')}, {info.get('platform')}), Python {info.get('python')}: "
-        f"{len(rows)} rows ({len(walls) and sum(walls) / 60:.1f} min of run time, "
-        f"{info.get('jobs')} jobs; the last invocation took {info.get('elapsed', 0) / 60:.1f} "
-        f"min with {info.get('workers')} workers, rows already in the results file kept).")
+        f"{len(rows)} rows of {info.get('jobs')} jobs, {sum(walls) / 60:.1f} min of run time "
+        f"(the sum of each job's wall time); the sweep's wall time: "
+        + (f"{sum(s['elapsed'] for s in sweeps) / 60:.1f} min over {len(sweeps)} "
+           f"invocation(s) that ran jobs ({sum(s['pending'] for s in sweeps)} pending at "
+           f"their starts; workers: {', '.join(sorted({str(s['workers']) for s in sweeps}))})"
+           if sweeps else 'not logged') + '.')
     if suites:
         lines += _detail_table(s, suites[0], strategies)
     if len(suites) > 1:
