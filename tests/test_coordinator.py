@@ -241,10 +241,6 @@ def test_a_confirmed_track_gets_the_fastest_interceptor(thetas, x, y, heading, s
     assert times[i] <= min(times) + 1e-6, f'pursuer_{i} ({times[i]:.3f} s), times {times}'
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError, reason='a confirmed track with zero velocity '
-                   'never leaves S: pick_pursuer passes horizon = inf to intercept.solve, whose '
-                   'np.arange(0, inf, step) raises "Maximum allowed size exceeded" (at 1e-6 m/s '
-                   'the replan takes seconds: a 2e6-sample scan per pursuer)')
 def test_a_stationary_confirmed_track_gets_the_fastest_interceptor():
     poses = home('paper_open')
     c = make_coordinator()

@@ -223,10 +223,6 @@ def test_following_any_plan_from_near_an_obstacle_never_collides(start, route):
         s = moved(s, cmd.v, cmd.w)
 
 
-@pytest.mark.xfail(strict=True, reason='pursuer.py checks C_free only for v > 0: the tracking '
-                   'law (within handover of the target, or when no interception is proven) '
-                   'reverses, and a reverse command is never checked: here v = -0.4 (2 cm in a '
-                   'step) backs the platform, 1 cm from obstacle_0, into it')
 def test_it_never_reverses_into_an_obstacle():
     # 1 cm below obstacle 0 (y from 1.2), facing south; the target 0.3 m behind it (over the
     # obstacle: targets pass over obstacles), so within the 0.5 m handover.
@@ -239,10 +235,6 @@ def test_it_never_reverses_into_an_obstacle():
     assert hit_on_the_way('paper', s, cmd.v, cmd.w) is None, cmd
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError, reason='a target with zero velocity never '
-                   'leaves S: the pursuer passes horizon = inf to intercept.solve, whose scan '
-                   'np.arange(0, inf, step) raises "Maximum allowed size exceeded" (and a very '
-                   "slow one makes that array huge); the planner's pick_pursuer does the same")
 def test_a_stationary_target_is_chased():
     p = make_pursuer('paper_open')
     p.target = 3

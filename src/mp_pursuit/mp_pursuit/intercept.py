@@ -162,6 +162,13 @@ def solve(x: float, y: float, theta: float, v_max: float, w_max: float, tx: floa
         return Interception(Status.ALREADY_THERE, 0.0, tx, ty, 0, 0.0, 0.0)
     r = v_max / w_max
     speed = math.hypot(tvx, tvy)
+    if speed < v_max:
+        # A slower target is reached by then whatever it does: the path to it (a full turn,
+        # then straight from the circle's centre) is at most 2 pi r + r + d + speed t long.
+        d = math.hypot(tx - x, ty - y)
+        horizon = min(horizon, 1.01 * (2.0 * math.pi * r + r + d) / (v_max - speed) + 1.0)
+    elif not math.isfinite(horizon):
+        return Interception(Status.TOO_FAST)  # no bound on where to look
     # The scan step: the time the target needs to move a tenth of the turn radius.
     scan = max(1e-3, min(0.1 * r / max(speed, 1e-9), 0.5, horizon / 4.0))
     best_t, best_turn = _first_root(x, y, theta, r, v_max, tx, ty, tvx, tvy, horizon, tol,

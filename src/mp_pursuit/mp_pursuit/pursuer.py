@@ -135,6 +135,8 @@ class Pursuer:
             self._goal = self.plan[0] if self.plan else None
         if out.v > 0.0 and not self._safe(s, out.v, out.w):
             out.v, out.w = self._avoid(s, out.v, out.w)
+        elif out.v < 0.0 and not self._safe(s, out.v, out.w):
+            out.v = 0.0  # the tracking law backs up: never into an obstacle or a robot
         return out
 
     def _safe(self, s: UnicycleState, v: float, w: float,
