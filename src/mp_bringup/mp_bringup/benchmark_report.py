@@ -276,32 +276,35 @@ def _by_suite(s: dict, path: Path) -> Path:
 
 
 def _conditions(s: dict, rows: Sequence[dict], path: Path) -> Path:
+    """Capture fraction as the team, the arrival rate and the target speed vary."""
     shown = [st for st in CAPTURING if any(k[1] == st for k in s)]
     fig = Figure(figsize=(12, 3.8))
     axes = fig.subplots(1, 3, sharey=True)
-    panels = [('pursuers', [('pursuers-3', 3), ('default', 5), ('pursuers-10', 10)]),
-              ('arrival rate (1/s)', [('rate-light', 0.01), ('default', 0.03),
-                                      ('rate-heavy', 0.08)])]
+    panels = [('pursuers', [('pursuers-3', '3'), ('default', '5'), ('pursuers-10', '10')]),
+              ('arrivals per second (at most)', [('rate-light', '0.01 (2)'),
+                                                 ('default', '0.03 (4)'),
+                                                 ('rate-heavy', '0.08 (8)')])]
+    # Categorical positions, each strategy shifted a little so that equal values stay seen.
+    dodge = {st: (j - (len(shown) - 1) / 2) * 0.08 for j, st in enumerate(shown)}
     for ax, (label, points) in zip(axes, panels):
         for st in shown:
-            pts = [(x, s[(su, st)].captured) for su, x in points if (su, st) in s]
-            if pts:
-                _errorbar(ax, [p[0] for p in pts], [p[1] for p in pts], fmt='o-', label=st,
-                          ms=4)
+            _errorbar(ax, [i + dodge[st] for i in range(len(points))],
+                      [s[(su, st)].captured if (su, st) in s else None for su, _ in points],
+                      fmt='o-', label=st, ms=4)
+        ax.set_xticks(range(len(points)), [name for _, name in points])
         ax.set_xlabel(label)
     ax = axes[2]
-    centres = [(a + b) / 2 for a, b in zip(SPEED_BINS, SPEED_BINS[1:])]
+    bins = list(zip(SPEED_BINS, SPEED_BINS[1:]))
     for st in shown:
         ts = [t for r in rows if r['suite'] == 'default' and r['strategy'] == st
               for t in r['targets']]
-        if not ts:
-            continue
         w = []
-        for a, b in zip(SPEED_BINS, SPEED_BINS[1:]):
+        for a, b in bins:
             inside = [t for t in ts if a <= t['speed'] < b or (b == SPEED_BINS[-1] and
                                                                 t['speed'] == b)]
             w.append(wilson(sum(t['captured'] is not None for t in inside), len(inside)))
-        _errorbar(ax, centres, w, fmt='o-', label=st, ms=4)
+        _errorbar(ax, [i + dodge[st] for i in range(len(bins))], w, fmt='o-', label=st, ms=4)
+    ax.set_xticks(range(len(bins)), [f'{a:.2f}-{b:.2f}' for a, b in bins])
     ax.set_xlabel("target speed (m/s), suite 'default'")
     axes[0].set_ylabel('targets captured (fraction, 95% Wilson)')
     axes[0].set_ylim(0, 1.02)
