@@ -305,6 +305,26 @@ def test_one_pursuer_per_target_kept_until_captured(seed):
         assert 4 not in pursuing(c.replan(2.05 + k)).values()
 
 
+def test_a_capture_by_a_pursuer_that_was_not_chasing_frees_the_chaser():
+    poses = home('paper_open')
+    c = make_coordinator()
+    place(c, poses)
+    c.set_track(moving(4, 1.0, 5.0, 5.0, 0.1, 0.0), True)
+    c.set_track(moving(6, 1.0, 2.0, 8.0, 0.0, -0.1), True)
+    chaser = {tid: i for i, tid in pursuing(c.replan(1.0)).items()}
+    bystander = next(i for i in range(5) if i not in chaser.values())
+    # It catches track 4's target at t = 3 where track 4 is predicted: (5.2, 5.0), 3 cm off.
+    assert c.capture(bystander, (3.0, 5.2, 5.03)) == 4
+    for tid, line in ((4, (5.0, 5.0, 0.1, 0.0)), (6, (2.0, 8.0, 0.0, -0.1))):
+        c.set_track(moving(tid, 3.05, *line), True)
+    after = c.replan(3.05)
+    assert pursuing(after) == {chaser[6]: 6}
+    assert after.modes[chaser[4]] == 'detect'
+    # A capture far from every confirmed track names none, and frees nobody.
+    assert c.capture(bystander, (3.1, 9.0, 1.0)) is None
+    assert c.assigned == {chaser[6]: 6}
+
+
 @pytest.mark.parametrize('timeout', [0.5, 1.5, 4.0])
 def test_a_lost_track_frees_its_pursuer(timeout):
     c = make_coordinator(track_timeout=timeout)

@@ -9,6 +9,7 @@ a track gaining an event.
 
 import dataclasses
 from dataclasses import dataclass, field
+import math
 from typing import Optional, TYPE_CHECKING
 
 from mp_msgs_py import names
@@ -30,6 +31,11 @@ from mp_planner.replan import CellCache
 
 if TYPE_CHECKING:
     from mp_planner.stage import PlannerConfig
+
+
+CAPTURE_GATE = 1.0
+"""Distance (m) within which a capture by a pursuer that pursued nothing is matched to the
+confirmed track predicted there (a track's error is centimetres; targets are metres apart)."""
 
 
 @dataclass
@@ -94,9 +100,24 @@ class Coordinator:
             self._dirty = True
         self.events = dict(events)
 
-    def capture(self, index: int) -> int | None:
-        """Record that pursuer ``index`` captured a target; return the track it pursued."""
+    def capture(self, index: int, at: Optional[tuple[float, float, float]] = None
+                ) -> int | None:
+        """Record that pursuer ``index`` captured a target; return the track it was.
+
+        The pursuer's own track when it pursued one. A pursuer that catches a target it was
+        not after (passing by) names no track: with ``at = (t, x, y)``, where and when the
+        capture happened, the confirmed track predicted nearest there (within
+        :data:`CAPTURE_GATE`) is taken as caught, and the pursuer chasing it is freed.
+        """
         track = self.assigned.pop(index, None)
+        if track is None and at is not None:
+            t, x, y = at
+            near = sorted((math.hypot(tr.at(t)[0] - x, tr.at(t)[1] - y), tid)
+                          for tid, tr in self.confirmed.items() if tid not in self.captured)
+            if near and near[0][0] <= CAPTURE_GATE:
+                track = near[0][1]
+                for i in [i for i, tid in self.assigned.items() if tid == track]:
+                    del self.assigned[i]
         if track is not None:
             self.captured.add(track)
         self._dirty = True

@@ -50,7 +50,7 @@ class PlannerPorts:
         if topic in self._odom:
             self._inputs.poses[self._odom[topic]] = cv.state_from_odometry(msg)[1]
         elif topic in self._captures:
-            self._inputs.captures.append(self._captures[topic])
+            self._inputs.captures.append(cv.capture_from_msg(msg, self._captures[topic]))
         elif topic == names.TRACK_EVENTS:
             self._inputs.events = cv.events_from_msg(msg)
         else:

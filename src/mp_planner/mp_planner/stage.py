@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 from mp_msgs_py.config import param, StageConfig
-from mp_msgs_py.domain import TrackEstimate, UnicycleState
+from mp_msgs_py.domain import Capture, TrackEstimate, UnicycleState
 from mp_msgs_py.scenario import Scenario
 from mp_planner.coordinator import Coordinator, Decision
 
@@ -46,8 +46,8 @@ class PlannerInputs:
 
     poses: dict[int, UnicycleState] = field(default_factory=dict)
     """Pursuer -> its latest pose."""
-    captures: list[int] = field(default_factory=list)
-    """The pursuers that captured a target."""
+    captures: list[Capture] = field(default_factory=list)
+    """The captures reported (by the capturing pursuer, with where and when)."""
     tracks: list[tuple[TrackEstimate, bool]] = field(default_factory=list)
     """Track estimates, with whether they are confirmed, in order of arrival."""
     events: Optional[dict[int, int]] = None
@@ -68,11 +68,11 @@ class PlannerStage:
         if inputs is not None:
             for i, pose in sorted(inputs.poses.items()):
                 c.set_pose(i, pose)
-            for i in inputs.captures:
-                track = c.capture(i)
+            for cap in inputs.captures:
+                track = c.capture(cap.pursuer, (cap.stamp, cap.x, cap.y))
                 if track is not None:
-                    notes.append(f'pursuer_{i} captured its target (track_{track}): back to '
-                                 'detection')
+                    notes.append(f'pursuer_{cap.pursuer} captured track_{track} '
+                                 f'(target_{cap.target_id}): back to detection')
             for estimate, confirmed in inputs.tracks:
                 c.set_track(estimate, confirmed)
             if inputs.events is not None:
