@@ -54,6 +54,9 @@ class Summary:
     false_pursuits: int
     wall: tuple
     simulated: bool
+    chased: int = 0
+    """Captures by a pursuer that was pursuing the target (the others are targets that ran
+    into a robot: the sim's capture rule does not ask why a pursuer is near)."""
 
 
 def _group(rows: Iterable[dict]) -> dict[tuple[str, str], list[dict]]:
@@ -89,8 +92,16 @@ def summarize(rows: Sequence[dict]) -> dict[tuple[str, str], Summary]:
             sum(r.get('collisions', 0) for r in group),
             sum(len(r.get('pursuits', ())) for r in group),
             sum(r.get('false_pursuits', 0) for r in group),
-            mean_t([r['wall'] for r in group]), simulated)
+            mean_t([r['wall'] for r in group]), simulated,
+            sum(_chased(r) for r in group) if simulated else caught)
     return out
+
+
+def _chased(row: dict) -> int:
+    """Return the captures of a run made by a pursuer pursuing that target."""
+    return sum(1 for t in row['targets'] if t['captured'] is not None and any(
+        p['pursuer'] == t['captured_by'] and p['target'] == t['id'] and p['t'] <= t['captured']
+        for p in row.get('pursuits', ())))
 
 
 def _caught(row: dict) -> int:
@@ -195,7 +206,8 @@ def _detail_table(s: dict, suite: str, strategies: list[str]) -> list[str]:
             continue
         lines.append(
             f'| `{strategy}` | {x.targets} | {_pct(x.detected)} | {_pct(x.confirmed)} | '
-            f'{_count(x.captured, x.targets)}: {_pct(x.captured)} | '
+            f'{_count(x.captured, x.targets)}: {_pct(x.captured)}'
+            + (f', {x.chased} pursued' if x.simulated else '') + ' | '
             f'{_mean(x.ratio, ".2f")} | {_mean(x.time_to_capture)} | '
             f'{_mean(x.distance)} | {_mean(x.collisions, ".2f")} | '
             + (f'{x.false_pursuits} of {x.pursuits}' if x.simulated else '—')
@@ -205,6 +217,8 @@ def _detail_table(s: dict, suite: str, strategies: list[str]) -> list[str]:
 
 def _brief(strategy: str, x: Summary) -> str:
     out = f'`{strategy}` captured {_count(x.captured, x.targets)} {_pct(x.captured)}'
+    if x.simulated and not STRATEGIES[strategy].detection_only:
+        out += f' ({x.chased} pursued)'
     if x.simulated:
         out += f', detected {_pct(x.detected)}'
     if x.simulated and not STRATEGIES[strategy].detection_only:
