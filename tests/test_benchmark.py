@@ -140,3 +140,18 @@ def test_t_interval_and_bootstrap_cover_their_targets():
     num = rng.binomial(den, 0.4)
     ratio, lo, hi = bootstrap_ratio(num, den)
     assert ratio == pytest.approx(num.sum() / den.sum()) and lo < ratio < hi
+
+
+def test_a_capture_counts_as_pursued_only_after_a_pursuit_of_that_target():
+    def target(tid, by, at):
+        return {'id': tid, 'captured': at, 'captured_by': by, 'entered': 0.0, 'events': 1,
+                'confirmed': None}
+    row = {'suite': 'default', 'strategy': 'paper', 'seed': 0, 'distance': 1.0,
+           'collisions': 0, 'false_pursuits': 0, 'wall': 1.0,
+           'targets': [target(0, 1, 20.0), target(1, 2, 30.0), target(2, 3, 5.0),
+                       target(3, None, None)],
+           'pursuits': [{'t': 10.0, 'pursuer': 1, 'track': 4, 'target': 0},  # chased
+                        {'t': 12.0, 'pursuer': 4, 'track': 5, 'target': 1},  # someone else
+                        {'t': 9.0, 'pursuer': 3, 'track': 6, 'target': 2}]}  # after it
+    x = report.summarize([row])[('default', 'paper')]
+    assert (x.chased, round(x.captured[0] * x.targets)) == (1, 3)
