@@ -13,7 +13,8 @@ time t_c, so at a later stamp ``cov(p, v) = var_v (stamp - t_c)``. Instead of ne
 (which would make the band too thin), the band uses the Cauchy-Schwarz bound
 ``std(p + v h) <= std(p) + std(v) |h|``: never thinner than the truth, exact when the
 position error at the stamp is all from the velocity (far from t_c, the usual case between
-events), at most sqrt(2) too wide (at t_c with equal shares). Neglected: the uncertainty
+events), at most sqrt(2) too wide for a stamp after t_c (in the default scenario's run 20-25 %
+wider than the band that neglects the cross term). Neglected: the uncertainty
 *along* the line (where on it the target is: the band runs to the boundary anyway, and its
 start is as uncertain along the line as across it at that time).
 """

@@ -24,11 +24,13 @@ the worst after a 14-detection pass clipping a disc). The defaults (10 s + 1 s p
 detection, at most 120 s) keep any gap up to 10 s longer than ten times the passes before
 it (at 10 Hz, P_d 1: about ten chords' length of travel), and every measured one. Clutter
 and fragments (detections that a target's main track did not take) have 5-21 detections in
-their events, so they die 15-31 s after their last counted detection, however much clutter
-they absorb. Confirmed tracks have dozens to hundreds: 120 s without support, longer than a
-pursuer needs to bring its target into its own disc, which then supports the track until
-the capture. The allowance per detection is in seconds, so it scales with the sensors'
-rate: at another rate, scale it by 10 Hz / rate.
+their events (58 at most, measured), so they die 15-31 s after their last counted detection
+however much clutter they absorb (before: until their line left S, up to 130 s). Confirmed
+tracks have dozens to hundreds: 120 s without support, longer than a pursuer needs to bring
+its target into its own disc, which then supports the track until the capture (in the
+default scenario's closed loop no real track went over 11 s without support before it).
+The allowance per detection is in seconds, so it depends on the sensors' rate: at another
+rate, scale it by 10 Hz / rate.
 """
 
 from dataclasses import dataclass
