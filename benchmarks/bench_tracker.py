@@ -114,7 +114,7 @@ def bench_speed():
             sc.targets, scripted=(), random=RandomTargets(n / 2.0, n, int(rng.integers(1e6)),
                                                           0.0, 2.0)))
         world = World(sc_n)
-        tracker = Tracker(TrackerConfig(k_confirm=2), sc_n.boundary)
+        tracker = Tracker(TrackerConfig(k_confirm=2, v_max=0.3, sigma=0.05), sc_n.boundary)
         spent, count = 0.0, 0
         while not world.finished:
             ev = world.step([0.0] * 5, [0.0] * 5)

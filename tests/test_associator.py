@@ -94,7 +94,7 @@ def test_out_of_order_second_detections_of_an_old_instant_start_their_own_track(
     # A target's track of n samples at 10 Hz; then, late, a second detection of sensor 0
     # at an early instant (not a repeat: another place), which the track must not take
     # however many detections came since.
-    tracker = Tracker(TrackerConfig(k_confirm=2), SQUARE)
+    tracker = Tracker(TrackerConfig(k_confirm=2, v_max=0.3, sigma=0.05), SQUARE)
     dets = [Detection(round(0.1 * k, 6), 0, 2.0 + 0.02 * k, 5.0, COV) for k in range(n)]
     tracker.process(dets)
     assert len(tracker.tracks) == 1

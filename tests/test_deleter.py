@@ -17,7 +17,7 @@ from mp_tracker.tracker import Tracker, TrackerConfig
 SIGMA = 0.05
 COV = (SIGMA ** 2, 0.0, 0.0, SIGMA ** 2)
 SQUARE = ((0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0))
-CONFIG = TrackerConfig()
+CONFIG = TrackerConfig(k_confirm=3, v_max=0.3, sigma=SIGMA)
 MODEL = TrackModel(SIGMA, 0.3, CONFIG.event_gap, CONFIG.min_detections)
 DELETER = Deleter(SQUARE, CONFIG.min_detections, CONFIG.event_gap, CONFIG.tentative_timeout,
                   CONFIG.exit_margin, CONFIG.support_base, CONFIG.support_per_detection,

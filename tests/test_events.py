@@ -84,7 +84,7 @@ def test_the_track_counts_with_the_rule():
 
 def test_the_report_counts_events_with_the_tracker_rule():
     from mp_bringup.run_data import detection_events
-    config = TrackerConfig()
+    config = TrackerConfig(k_confirm=3, v_max=0.3, sigma=0.05)
     # One pass at 10 Hz with misses (P_d < 1: gaps of 0.2-0.5 s), a short run of clutter
     # (fewer than min_detections), and a second pass by another sensor.
     rng = np.random.default_rng(1)

@@ -145,10 +145,10 @@ def test_out_of_order_and_duplicate_detections():
     dets = []
     while world.t < 40.0:
         dets += [d.detection for d in world.step([0] * 5, [0] * 5).detections]
-    ordered = Tracker(TrackerConfig(k_confirm=2), sc.boundary)
+    ordered = Tracker(TrackerConfig(k_confirm=2, v_max=0.3, sigma=0.05), sc.boundary)
     ordered.process(dets)
     rng = np.random.default_rng(0)
-    shuffled = Tracker(TrackerConfig(k_confirm=2), sc.boundary)
+    shuffled = Tracker(TrackerConfig(k_confirm=2, v_max=0.3, sigma=0.05), sc.boundary)
     batch = list(dets) + list(dets[::7])  # duplicates
     rng.shuffle(batch)
     for i in range(0, len(batch), 40):  # late detections arrive in later calls

@@ -14,19 +14,11 @@ from typing import Sequence
 import numpy as np
 from shapely.geometry.base import BaseGeometry
 
+from mp_msgs_py.hypothesis import TrackHypothesis  # noqa: F401 (the planner's input type)
 from mp_planner.channel import best_channel, Channel, channel_waypoints, smooth_waypoints, Weights
 from mp_planner.coverage import gains_from_intervals, heading_intervals, perimeter_rule
 from mp_planner.cspace import hypothesis_c_target
 from mp_planner.decomposition import decompose, Decomposition
-
-
-@dataclass(frozen=True)
-class TrackHypothesis:
-    """A partially observed track: the rest of its line inside S, and its half-width."""
-
-    track_id: int
-    points: tuple[tuple[float, float], ...]
-    half_width: float
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,7 @@ same steps) those stamped up to now are associated, dead tracks are deleted, and
 tracks are estimated at now.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Optional
 
 from mp_msgs_py.cadence import Cadence
@@ -17,15 +17,17 @@ from mp_tracker.tracker import CONFIRMED, PARTIAL, TENTATIVE, Tracker, TrackerCo
 
 FROM_SCENARIO = 0
 """The value of ``k_confirm``, ``v_max`` and ``sigma`` that takes the scenario's."""
+SCENARIO_GIVEN = ('k_confirm', 'v_max', 'sigma')
 
 
 @dataclass(frozen=True)
-class TrackerStageConfig(StageConfig):
-    """Parameters of the tracker stage (the ``tracker`` node's, one to one)."""
+class TrackerStageConfig(TrackerConfig):
+    """Parameters of the tracker stage (the ``tracker`` node's, one to one).
 
-    update_rate: float = param(10.0, 'Track updates (association, deletion, estimates '
-                               'published) per simulated second', unit='Hz', low=0.1,
-                               high=1000.0)
+    The core's (:class:`~mp_tracker.tracker.TrackerConfig`, where each is defined), its
+    update rate, and the three a scenario gives, as parameters whose 0 takes the scenario's.
+    """
+
     k_confirm: int = param(FROM_SCENARIO, 'Detection events to confirm a track; 0 takes the '
                            "scenario's tracking.k_confirm", low=0, high=100)
     v_max: float = param(float(FROM_SCENARIO), 'Speed limit of targets for the kinematic gate;'
@@ -34,25 +36,19 @@ class TrackerStageConfig(StageConfig):
     sigma: float = param(float(FROM_SCENARIO), 'Measurement noise when a detection carries no '
                          "covariance; 0 takes the scenario's sensing.noise_sigma", unit='m',
                          low=0.0, high=10.0)
-    gate: float = param(13.8, 'Chi-square fit gate on the Mahalanobis distance, 2 dof (13.8: '
-                        '99.9 %)', low=1.0, high=100.0)
-    event_gap: float = param(1.0, "A sensor's detections further apart are separate events",
-                             unit='s', low=0.01, high=60.0)
-    min_detections: int = param(5, 'Detections an event needs to count', low=1, high=1000)
-    tentative_timeout: float = param(2.0, 'A track with fewer than min_detections detections '
-                                     'dies after this long without one', unit='s', low=0.01,
-                                     high=600.0)
-    exit_margin: float = param(1.0, 'A track is deleted this long after its line left S',
-                               unit='s', low=0.0, high=600.0)
+    update_rate: float = param(10.0, 'Track updates (association, deletion, estimates '
+                               'published) per simulated second', unit='Hz', low=0.1,
+                               high=1000.0)
+
+    def __post_init__(self) -> None:
+        StageConfig.__post_init__(self)  # 0 is allowed here: it means the scenario's
 
     def tracker_config(self, scenario: Scenario) -> TrackerConfig:
         """Return the core's configuration: these values, 0s replaced by the scenario's."""
-        return TrackerConfig(
-            k_confirm=self.k_confirm or scenario.k_confirm,
-            v_max=self.v_max or scenario.targets.v_max,
-            sigma=self.sigma or max(scenario.sensing.noise_sigma, 1e-3),
-            gate=self.gate, event_gap=self.event_gap, min_detections=self.min_detections,
-            tentative_timeout=self.tentative_timeout, exit_margin=self.exit_margin)
+        core = {f.name: getattr(self, f.name) for f in fields(TrackerConfig)}
+        return TrackerConfig.for_scenario(scenario, **{
+            name: value for name, value in core.items()
+            if name not in SCENARIO_GIVEN or value != FROM_SCENARIO})
 
 
 @dataclass

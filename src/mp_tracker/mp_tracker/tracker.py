@@ -19,6 +19,7 @@ repeated: a repeat is dropped, and each instant and sensor is associated once.
 from dataclasses import dataclass
 from typing import Iterable, Sequence
 
+from mp_msgs_py.config import ConfigError, param, StageConfig
 from mp_msgs_py.domain import Detection
 from mp_tracker.associator import GnnAssociator
 from mp_tracker.deleter import Deleter
@@ -30,23 +31,48 @@ TENTATIVE, PARTIAL, CONFIRMED = 'tentative', 'partial', 'confirmed'
 
 
 @dataclass(frozen=True)
-class TrackerConfig:
-    """The tracker's parameters (the node's, one to one)."""
+class TrackerConfig(StageConfig):
+    """The tracker's parameters, each defined here once.
 
-    k_confirm: int = 3
-    v_max: float = 0.3
-    sigma: float = 0.05
-    gate: float = 13.8  # chi-square, 2 dof, 99.9 %
-    event_gap: float = 1.0
-    min_detections: int = 5  # a pass gives dozens; five clutter points in a row are rare
-    tentative_timeout: float = 2.0
-    exit_margin: float = 1.0
-    # Without support (a counted event's detection), a partial or confirmed track lives
-    # support_base + support_per_detection * (detections in its events) s, at most
-    # support_max s: see mp_tracker.deleter for why these values.
-    support_base: float = 10.0
-    support_per_detection: float = 1.0
-    support_max: float = 120.0
+    ``k_confirm``, ``v_max`` and ``sigma`` have no default: a run's come from its scenario
+    (:meth:`for_scenario`; the stage's config, :class:`mp_tracker.stage.TrackerStageConfig`,
+    makes them parameters whose 0 takes the scenario's).
+    """
+
+    k_confirm: int
+    """Detection events to confirm a track (the paper's k)."""
+    v_max: float
+    """Speed limit of targets for the kinematic gate (m/s)."""
+    sigma: float
+    """Measurement noise (m) when a detection carries no covariance."""
+    gate: float = param(13.8, 'Chi-square fit gate on the Mahalanobis distance, 2 dof (13.8: '
+                        '99.9 %)', low=1.0, high=100.0)
+    event_gap: float = param(1.0, "A sensor's detections further apart are separate events",
+                             unit='s', low=0.01, high=60.0)
+    # A pass gives dozens; five clutter points in a row are rare.
+    min_detections: int = param(5, 'Detections an event needs to count', low=1, high=1000)
+    tentative_timeout: float = param(
+        2.0, 'A track without a counted event dies after this long without a detection',
+        unit='s', low=0.01, high=600.0)
+    exit_margin: float = param(1.0, 'A track is deleted this long after its line left S',
+                               unit='s', low=0.0, high=600.0)
+    # See mp_tracker.deleter for why these values.
+    support_base: float = param(
+        10.0, 'A partial or confirmed track without support (a detection of a counted event) '
+        'is deleted after this long plus support_per_detection per detection of its counted '
+        'events', unit='s', low=0.0, high=600.0)
+    support_per_detection: float = param(
+        1.0, "Added to support_base per detection of a track's counted events (tuned at "
+        '10 Hz sensors)', unit='s', low=0.0, high=60.0)
+    support_max: float = param(120.0, 'The most a track may go without support', unit='s',
+                               low=0.0, high=3600.0)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name, ok in (('k_confirm', self.k_confirm >= 1), ('v_max', self.v_max > 0.0),
+                         ('sigma', self.sigma > 0.0)):
+            if not ok:
+                raise ConfigError(name, f'must be > 0, got {getattr(self, name)}')
 
     @classmethod
     def for_scenario(cls, scenario, **overrides) -> 'TrackerConfig':

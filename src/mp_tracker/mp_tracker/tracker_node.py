@@ -18,6 +18,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from mp_msgs_py import conversions as cv, names, qos
+from mp_msgs_py.hypothesis import hypothesis_band
 from mp_msgs_py.lockstep import counted_by, StepGate
 from mp_msgs_py.nodes import run
 from mp_msgs_py.parameters import declare_config
@@ -78,7 +79,9 @@ class TrackerNode(Node):
         return markers
 
     def _track_markers(self, track, status: str, now: float) -> list[Marker]:
-        hyp = track.hypothesis(now, self.tracker.boundary)
+        est = track.estimate(now)
+        # The planner's band of the same estimate (the one it plans with), as published.
+        hyp = hypothesis_band(est, self.tracker.boundary)
         colour = ColorRGBA(r=0.9, g=0.1, b=0.1, a=0.9) if status == CONFIRMED else \
             ColorRGBA(r=1.0, g=0.6, b=0.0, a=0.9)
         out = []
@@ -87,14 +90,13 @@ class TrackerNode(Node):
             line.header.frame_id, line.header.stamp = names.MAP_FRAME, cv.time_to_msg(now)
             line.ns, line.id, line.type = 'hypotheses', track.track_id, Marker.LINE_STRIP
             line.pose.orientation.w = 1.0
-            line.scale.x = max(2.0 * hyp[1], 0.02)
+            line.scale.x = 2.0 * hyp.half_width
             line.color = ColorRGBA(r=colour.r, g=colour.g, b=colour.b, a=0.35)
-            line.points = [Point(x=float(x), y=float(y)) for x, y in hyp[0]]
+            line.points = [Point(x=float(x), y=float(y)) for x, y in hyp.points]
             out.append(line)
         label = Marker()
         label.header.frame_id, label.header.stamp = names.MAP_FRAME, cv.time_to_msg(now)
         label.ns, label.id, label.type = 'track_labels', track.track_id, Marker.TEXT_VIEW_FACING
-        est = track.estimate(now)
         label.pose.position = Point(x=est.x, y=est.y + 0.3, z=0.3)
         label.pose.orientation.w = 1.0
         label.scale.z = 0.25
