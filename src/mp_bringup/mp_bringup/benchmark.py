@@ -20,6 +20,7 @@ import math
 import os
 from pathlib import Path
 import platform
+import signal
 import subprocess
 import sys
 import time
@@ -254,8 +255,8 @@ def main(argv: Optional[list[str]] = None) -> int:
                         help='folder of the figures (written with --readme)')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     parser.add_argument('--report-only', action='store_true',
-                        help='run nothing: tabulate the rows of these jobs already in the '
-                        'results file (a sweep still running, or stopped)')
+                        help='run nothing: tabulate (and with --readme write) the rows of '
+                        'these jobs already in the results file (a sweep running or stopped)')
     args = parser.parse_args(argv)
     suites = ['default'] if args.quick else _names(args.suites, SUITES, 'suite')
     strategies = _names(args.strategies, STRATEGIES, 'strategy')
@@ -272,10 +273,12 @@ def main(argv: Optional[list[str]] = None) -> int:
     if args.report_only:
         done = read_rows(args.results)
         rows = [done[j.key] for j in jobs if done.get(j.key, {}).get('spec') == j.spec]
-        print(report.tables(rows, {**machine(), 'elapsed': 0.0, 'jobs': len(jobs),
-                                   'workers': 0, 'sweeps': read_sweeps(
-                                       sweep_log(args.results))}))
-        return 0
+        info = {**machine(), 'elapsed': 0.0, 'jobs': len(jobs), 'workers': 0,
+                'sweeps': read_sweeps(sweep_log(args.results))}
+        return _report(report, rows, info, args)
+    # A stop request (kill, a batch system's time limit) ends the sweep as Ctrl-C does:
+    # the rows done are kept and its time is noted. (A background job may ignore SIGINT.)
+    signal.signal(signal.SIGTERM, _interrupt)
     if args.dask is not None:
         from distributed import Client, LocalCluster
 
@@ -306,6 +309,11 @@ def main(argv: Optional[list[str]] = None) -> int:
     elapsed = time.perf_counter() - started
     info = {**machine(), 'elapsed': elapsed, 'jobs': len(jobs), 'workers': _workers(args),
             'sweeps': read_sweeps(log)}
+    return _report(report, rows, info, args)
+
+
+def _report(report: Any, rows: list[dict], info: dict, args: argparse.Namespace) -> int:
+    """Print the tables; with ``--readme`` also write them there, and the figures."""
     text = report.tables(rows, info)
     print(text)
     if args.readme is not None:
@@ -313,6 +321,10 @@ def main(argv: Optional[list[str]] = None) -> int:
         report.write_readme(args.readme, text, figures)
         print(f'wrote {args.readme} and {", ".join(str(f) for f in figures)}')
     return 0
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
 
 
 if __name__ == '__main__':
