@@ -299,8 +299,10 @@ def test_it_captures_by_the_predicted_interception(pose, where, heading, speed):
     # Its path in C_free: the turning circles (radius 0.5 m) and the point 1.5 m inside S.
     meet = (where[0] + vx * predicted, where[1] + vy * predicted)
     assume(all(1.5 <= c <= 8.5 for c in (*pose[:2], *meet)))
-    # Farther than the handover, where it tracks the target instead (no minimal time).
-    assume(math.dist(pose[:2], where) > PursuitConfig().handover + 0.1)
+    # Farther than the handover, where it tracks the target instead (no minimal time), by
+    # more than a turn: a minimal path that turns inside the handover disc is not followed
+    # (found: 0.82 m away, 2.25 s against 2.09 s).
+    assume(math.dist(pose[:2], where) > PursuitConfig().handover + 2.0 * SPEC.turn_radius)
     entered, captured, _ = chase(make_pursuer('paper_open'), UnicycleState(*pose),
                                  (*where, vx, vy), predicted + sc.capture_timeframe + 1.0,
                                  'paper_open')
