@@ -42,6 +42,8 @@ from mp_bringup.suites import (
 from mp_planner.coverage import track_coverage
 
 DEFAULT_RESULTS = Path('output/benchmark/results.jsonl')
+_COMMIT = ''
+"""The commit of this process's code, once looked up (:func:`machine`)."""
 QUICK_SCENARIOS = 4
 DETECTION_ONLY_LIMIT = 600.0
 """s; a detection-only run goes on until every target has left S, at most this long."""
@@ -138,6 +140,7 @@ def run_job(job: Job) -> dict:
             row['predicted'] = {str(k): track_coverage(sc.boundary, centres, radii, k, tol=1e-5)
                                 for k in (1, 2, 3)}
     row['wall'] = time.perf_counter() - start
+    row['commit'] = _COMMIT or machine()['commit']  # the code that made the row
     return row
 
 
@@ -192,12 +195,15 @@ def sweep(jobs: Sequence[Job], results: Path, executor: Optional[Executor] = Non
 
 def machine() -> dict:
     """Return what the figures were measured on: commit, cores, Python, platform."""
-    try:
-        commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], capture_output=True,
-                                text=True, check=True,
-                                cwd=Path(__file__).resolve().parent).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        commit = 'unknown'
+    global _COMMIT
+    if not _COMMIT:
+        try:
+            _COMMIT = subprocess.run(
+                ['git', 'rev-parse', '--short', 'HEAD'], capture_output=True, text=True,
+                check=True, cwd=Path(__file__).resolve().parent).stdout.strip()
+        except (OSError, subprocess.CalledProcessError):
+            _COMMIT = 'unknown'
+    commit = _COMMIT
     return {'commit': commit, 'cores': os.cpu_count(), 'python': platform.python_version(),
             'platform': platform.platform(terse=True), 'processor': platform.machine()}
 

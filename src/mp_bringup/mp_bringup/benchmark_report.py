@@ -159,6 +159,9 @@ def tables(rows: Sequence[dict], info: dict) -> str:
     lines = []
     walls = [r['wall'] for r in rows]
     sweeps = info.get('sweeps') or []
+    made = defaultdict(int)
+    for r in rows:
+        made[r.get('commit', 'unrecorded')] += 1
     lines.append(
         f"Measured at commit `{info.get('commit')}` on {info.get('cores')} cores "
         f"({info.get('processor')}, {info.get('platform')}), Python {info.get('python')}: "
@@ -167,7 +170,9 @@ def tables(rows: Sequence[dict], info: dict) -> str:
         + (f"{sum(s['elapsed'] for s in sweeps) / 60:.1f} min over {len(sweeps)} "
            f"invocation(s) that ran jobs ({sum(s['pending'] for s in sweeps)} pending at "
            f"their starts; workers: {', '.join(sorted({str(s['workers']) for s in sweeps}))})"
-           if sweeps else 'not logged') + '.')
+           if sweeps else 'not logged') + '. Rows by the commit that made them: '
+        + ', '.join(f'`{c}` {n}' for c, n in sorted(made.items(), key=lambda kv: -kv[1]))
+        + '.')
     if suites:
         lines += _detail_table(s, suites[0], strategies)
     if len(suites) > 1:
