@@ -169,3 +169,128 @@ def test_check_scenario_accepts_shipped():
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.count(': ok: ') == 2
+
+
+# --- Bad input found by fuzzing: each a clear one-line error, or normalised -----------------
+
+def test_a_closed_ring_loses_its_repeat_and_runs_like_the_open_one(tmp_path, paper_tree):
+    tree = copy.deepcopy(paper_tree)
+    ring = tree['workspace']['boundary'] + [tree['workspace']['boundary'][0]]
+    tree['workspace']['boundary'] = ring
+    tree['workspace']['obstacles'][0] = tree['workspace']['obstacles'][0] + [
+        tree['workspace']['obstacles'][0][0]]
+    sc = load_scenario(str(write(tmp_path, tree, 'ring.yaml')))
+    paper = load_scenario('paper')
+    assert sc.boundary == paper.boundary and sc.obstacles == paper.obstacles
+
+
+def test_a_clockwise_obstacle_is_stored_counter_clockwise(tmp_path, paper_tree):
+    tree = copy.deepcopy(paper_tree)
+    tree['workspace']['obstacles'][1] = tree['workspace']['obstacles'][1][::-1]
+    sc = load_scenario(str(write(tmp_path, tree, 'cw.yaml')))
+    assert sc.obstacle_polygons()[1].exterior.is_ccw
+    assert set(sc.obstacles[1]) == set(load_scenario('paper').obstacles[1])
+
+
+# (what is changed, new value, field named, words of the reason)
+FOUND = [
+    (('workspace', 'boundary'), [[0, 0], [10, 0], [10, 0], [10, 10], [0, 10]],
+     'workspace.boundary[2]', 'repeats workspace.boundary[1]'),
+    (('workspace', 'boundary'), [[0, 0], [10, 0], [10, 10], [10, 10.0001], [0, 10]],
+     'workspace.boundary[3]', 'shorter than 0.001 m'),
+    (('workspace', 'obstacles', 1), [[1.0, 4.5], [1.0, 4.5], [2.2, 4.5], [1.6, 5.6]],
+     'workspace.obstacles[1][1]', 'repeats'),
+    (('workspace', 'boundary'), [[0, 0], [1e5, 0], [0, 10]], 'workspace.boundary[1]',
+     'x must be finite and in [-10000, 10000] m'),
+    (('sensing', 'clutter_rate'), 1e6, 'sensing.clutter_rate', 'must be in [0, 10] 1/s'),
+    (('simulation', 'duration'), 1e308, 'simulation.duration', 'must be in (0, 86400] s'),
+    (('simulation', 'step'), 1e-9, 'simulation.step', 'must be in [0.001, 1] s'),
+    (('simulation', 'duration'), 86400.0, 'simulation.duration', 'at most 1000000 steps'),
+    (('targets', 'random'), {'rate': 1e6, 'max_count': 5, 'seed': 1}, 'targets.random.rate',
+     'must be in (0, 10] 1/s'),
+    (('targets', 'random'), {'rate': 1.0, 'max_count': 10**9, 'seed': 1},
+     'targets.random.max_count', 'must be <= 10000'),
+    (('pursuers', 0, 'sensor_radius'), 1e308, 'pursuers[0].sensor_radius',
+     'must be in [0.01, 1000] m'),
+    (('pursuers', 0, 'v_max'), 1e308, 'pursuers[0].v_max', 'must be in [0.001, 100] m/s'),
+    (('pursuers', 0, 'w_max'), 1e-300, 'pursuers[0].w_max', 'must be in [0.01, 100] rad/s'),
+    (('pursuers', 0, 'pose'), [8.592, 1.648, 1e308], 'pursuers[0].pose',
+     'theta must be finite and in [-100, 100] rad'),
+    (('targets', 'v_max'), 1e308, 'targets.v_max', 'must be in (0, 100] m/s'),
+    (('rewards', 'w2'), 1e308, 'rewards.w2', 'must be in [0, 1000000]'),
+    (('sensing', 'noise_sigma'), 1e308, 'sensing.noise_sigma', 'must be in [0, 10] m'),
+    (('capture', 'threshold'), 1e308, 'capture.threshold', 'must be in [0.001, 100] m'),
+    (('targets', 'scripted', 0, 't_enter'), 1e308, 'targets.scripted[0].t_enter',
+     'must be in [0, 86400] s'),
+    (('simulation', 'seed'), 10**25, 'simulation.seed', 'must be <= 9223372036854775807'),
+    (('simulation', 'seed'), 2.0, 'simulation.seed', 'must be an integer'),
+    (('rewards', 'w1'), 10**25, 'rewards.w1', 'must be in [0, 1000000], got an integer of 26'),
+    (('name',), '../../escaped_by_name', 'name', "must be 1 to 64 letters, digits, '_'"),
+    (('name',), 'a\x00b\x07c', 'name', r"got 'a\x00b\x07c'"),
+    (('name',), 'x' * 65, 'name', 'must be 1 to 64'),
+    (('pursuers', 0, 'name'), 'robot one', 'pursuers[0].name', 'must be 1 to 64'),
+]
+
+
+@pytest.mark.parametrize('path,value,field,reason', FOUND, ids=[f'{m[2]}:{m[3]}' for m in FOUND])
+def test_found_by_fuzzing_is_a_clear_error(tmp_path, paper_tree, path, value, field, reason):
+    test_each_mistake_gets_a_clear_error(tmp_path, paper_tree, path, value, field, reason)
+
+
+def _text_error(tmp_path: Path, text: str) -> ScenarioError:
+    bad = tmp_path / 'text.yaml'
+    bad.write_text(text)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(str(bad))
+    message = str(info.value)
+    assert '\n' not in message and len(message) <= 300
+    return info.value
+
+
+PAPER_TEXT = scenario_path('paper').read_text()
+
+
+@pytest.mark.parametrize('text,reason', [
+    (PAPER_TEXT.replace('seed: 1}', 'seed: ' + '9' * 400 + '}'),
+     'invalid YAML: an integer of 400 digits'),
+    (PAPER_TEXT + '? [a, b]\n: 1\n', 'a key must be a plain name, not a list'),
+    (PAPER_TEXT.replace('w1: 5.0', 'w1: ' + '[' * 600 + ']' * 600),
+     'nested deeper than 20 levels'),
+    ('a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]\n' + ''.join(
+        f'{chr(98 + i)}: &{chr(98 + i)} [' + ', '.join([f'*{chr(97 + i)}'] * 9) + ']\n'
+        for i in range(8)), 'more than 20000 values once its aliases are expanded'),
+    (PAPER_TEXT + 'x: &r [*r]\n', 'recursive structure'),
+    (PAPER_TEXT.replace('name: paper_section_v', 'name: "' + 'x' * 10_000_000 + '"'),
+     'larger than 64 KiB'),
+    (PAPER_TEXT.replace('name: paper_section_v', 'name: a\x07b'),
+     'unacceptable character #x0007'),
+])
+def test_hostile_yaml_is_refused_before_it_is_built(tmp_path, text, reason):
+    assert reason in str(_text_error(tmp_path, text))
+
+
+def test_an_alias_bomb_in_a_value_gives_a_short_message(tmp_path):
+    # Three levels of ten (2346 values once expanded): the message shows a few of them.
+    levels = ['&a0 ["lol"]'] + [f'&a{i} [' + ', '.join([f'*a{i - 1}'] * 10) + ']'
+                                for i in range(1, 4)]
+    text = PAPER_TEXT.replace('w1: 5.0', 'w1: [' + ', '.join(levels) + ']')
+    exc = _text_error(tmp_path, text)
+    assert exc.field == 'rewards.w1' and 'must be a number, got a list' in exc.reason
+    assert len(str(exc)) < 120
+
+
+def test_the_readme_has_the_bounds_table():
+    from mp_msgs_py.scenario import bounds_table
+    readme = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
+    assert bounds_table() in readme
+
+
+def test_the_default_output_folder_stays_inside_output(tmp_path):
+    from mp_bringup.launcher import default_output
+    root = tmp_path / 'output'
+    root.mkdir()
+    assert default_output('paper_section_v', root) == root / 'paper_section_v'
+    (root / 'link').symlink_to(tmp_path)
+    for name in ('../../escaped_by_name', '..', '', '/etc', 'a/b', 'link'):
+        with pytest.raises(OSError, match='inside'):
+            default_output(name, root)

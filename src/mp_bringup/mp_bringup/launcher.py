@@ -255,6 +255,23 @@ class Process:
         self._log.close()
 
 
+OUTPUT_ROOT = Path('output')
+"""Where a run's folder goes by default: ``output/<scenario name>``."""
+
+
+def default_output(name: str, root: Path = OUTPUT_ROOT) -> Path:
+    """Return ``root/name``, refusing a name that would lead out of ``root``.
+
+    Scenario names are checked when a scenario loads (letters, digits, ``_ . -``); this
+    holds even for a name that was not (a path, ``..``) or a symbolic link inside ``root``.
+    """
+    path = root / name
+    if path.resolve().parent != root.resolve() or name in ('', '.', '..'):
+        raise OSError(f'scenario name {name!r} does not name a folder inside {root}/: '
+                      'choose --output')
+    return path
+
+
 def prepare_output(output: Path) -> None:
     """Create the run folder; replace only an earlier run's folder, never anything else."""
     if output.exists():
@@ -377,8 +394,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     except (ConfigError, ScenarioError) as exc:
         print(f'marco_polo: error: {exc}', file=sys.stderr)
         return 2
-    output = args.output or Path('output') / scenario.name
     try:
+        output = args.output or default_output(scenario.name)
         prepare_output(output)
     except (FileExistsError, OSError) as exc:
         print(f'marco_polo: error: {exc}', file=sys.stderr)

@@ -7,7 +7,7 @@ import argparse
 import sys
 from typing import Optional
 
-from mp_msgs_py.scenario import load_scenario, ScenarioError, shipped_scenarios
+from mp_msgs_py.scenario import load_scenario, one_line, ScenarioError, shipped_scenarios
 
 
 def main(argv: Optional[list[str]] = None) -> int:
@@ -26,7 +26,7 @@ def main(argv: Optional[list[str]] = None) -> int:
             print(f'error: {exc}', file=sys.stderr)
             status = 2
             continue
-        print(f'{sc.source}: ok: {sc.name}: {len(sc.pursuers)} pursuers, '
+        print(f'{one_line(sc.source, 200)}: ok: {sc.name}: {len(sc.pursuers)} pursuers, '
               f'{len(sc.obstacles)} obstacles, {len(sc.targets.scripted)} scripted targets'
               f'{", random arrivals" if sc.targets.random else ""}, k_confirm={sc.k_confirm}, '
               f'{sc.duration:g} s')
