@@ -2,12 +2,12 @@
 
 import math
 
-from hypothesis import given, HealthCheck, settings, strategies as st
+from hypothesis import assume, given, HealthCheck, settings, strategies as st
 import networkx as nx
 import numpy as np
 import pytest
 import shapely
-from shapely.geometry import box, LineString, Point, Polygon
+from shapely.geometry import box, LineString, MultiPoint, Point, Polygon
 from shapely.ops import unary_union
 
 from mp_msgs_py.scenario import load_scenario
@@ -180,6 +180,28 @@ def test_locate():
     assert d.locate(5.0, 5.0) is None
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(0, 1), st.floats(0, 1)), min_size=3, max_size=7),
+       st.sampled_from([2, 4, 8]), st.floats(0.05, 0.5))
+def test_c_obstacles_contain_the_true_one_at_any_corner(points, quad_segs, rho):
+    """C-obstacles contain the true one at any corner angle, not only at 90 degrees.
+
+    Shapely rounds the number of segments of an arc, so a segment may span up to 1.5 quanta
+    (the C-obstacle fell 2.3 % short of rho at a 61 degree corner with the plain quantum).
+    """
+    hull = MultiPoint(points).convex_hull
+    assume(hull.geom_type == 'Polygon' and hull.area > 0.01)
+    obstacle = list(hull.exterior.coords)[:-1]
+    grown = c_obstacles([obstacle], rho, quad_segs)[0]
+    # The distance from the obstacle to the polygon's edges (their nearest points): >= rho.
+    ring = list(grown.exterior.coords)
+    nearest = min(Polygon(obstacle).distance(LineString([a, b])) for a, b in zip(ring, ring[1:]))
+    assert nearest >= rho * (1 - 1e-9)
+    # The reference's own arcs (inscribed, 256 segments) are up to 2.4e-6 rho inside.
+    assert grown.hausdorff_distance(Polygon(obstacle).buffer(rho, quad_segs=256)) <= \
+        outer_arc_error(rho, quad_segs) + 1e-5 * rho
+
+
 @pytest.mark.parametrize('quad_segs', [2, 4, 8, 16])
 def test_arc_error_bounds(quad_segs):
     # C-obstacle polygons contain the true grown obstacle, and exceed it by <= the bound.
@@ -196,4 +218,4 @@ def test_arc_error_bounds(quad_segs):
     assert true_ct.buffer(1e-9).contains(ct)
     assert ct.hausdorff_distance(true_ct) <= inner_arc_error(1.0, quad_segs) + 1e-4
     assert np.isclose(outer_arc_error(rho, quad_segs), rho * (1 / math.cos(
-        math.pi / (4 * quad_segs)) - 1))
+        3 * math.pi / (8 * quad_segs)) - 1))

@@ -8,7 +8,9 @@ import pytest
 from shapely.geometry import Point, Polygon
 
 from mp_msgs_py.domain import TargetState, TrackEstimate, wrap_angle
-from mp_msgs_py.workspace import inside_convex, perimeter_points
+from mp_msgs_py.scenario import load_scenario, shipped_scenarios
+from mp_msgs_py.workspace import free_space, inside_convex, perimeter_points
+from mp_planner.cspace import planning_free_space
 from mp_sim.evaders import Evader
 
 HEXAGON = np.array([(math.cos(a) * 5 + 5, math.sin(a) * 4 + 5)
@@ -55,6 +57,20 @@ def test_wrap_angle(theta):
     assert math.remainder(w - theta, 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
     arr = wrap_angle(np.array([theta, theta + 1.0]))
     assert arr[0] == w
+
+
+@pytest.mark.parametrize('name', shipped_scenarios())
+def test_the_planners_free_space_is_inside_every_pursuers(name):
+    """The planner's C_free (the largest platform, coarser arcs) is conservative.
+
+    So no plan asks a pursuer to go where its own controller (own radius) refuses.
+    """
+    sc = load_scenario(name)
+    rho = max(p.platform_radius for p in sc.pursuers)
+    planner = planning_free_space(sc.boundary, sc.obstacles, rho)
+    for p in sc.pursuers:
+        own = free_space(sc.boundary, sc.obstacles, p.platform_radius)
+        assert planner.difference(own).area < 1e-12, p.name
 
 
 def test_one_constant_velocity_motion():

@@ -5,8 +5,13 @@ pursuit predict with it), and a platform's free space C_free (the planner decomp
 the pursuit keeps its robot inside it). C-obstacles grow the obstacles by the platform's
 circumscribed disc with *circumscribed* polygonal arcs (``quad_segs`` segments per quarter
 circle): they contain the true C-obstacle and exceed it by at most
-``rho * (1 / cos(pi / (4 quad_segs)) - 1)``. The boundary of S is shrunk by rho (exact for a
-convex S).
+:func:`outer_arc_error`. The boundary of S is shrunk by rho (exact for a convex S).
+
+GEOS (shapely's buffer) splits an arc of angle theta into ``round(theta / quantum)``
+segments, quantum = pi / (2 quad_segs), not ``ceil``: a segment of a corner's arc can span up
+to 1.5 quanta (measured: with the plain quantum a C-obstacle fell 0.46 % short of rho at a
+61 degree corner with 8 segments, 2.3 % with 4). So the arcs are sized for a half-angle of
+``3 pi / (8 quad_segs)`` (:data:`arc_half_angle`).
 """
 
 import math
@@ -20,15 +25,25 @@ from shapely.ops import unary_union
 DEFAULT_QUAD_SEGS = 8
 
 
+def arc_half_angle(quad_segs: int = DEFAULT_QUAD_SEGS) -> float:
+    """Return the largest half-angle of one segment of a buffer's arc (see module doc)."""
+    return 3.0 * math.pi / (8 * quad_segs)
+
+
+def outer_radius(radius: float, quad_segs: int = DEFAULT_QUAD_SEGS) -> float:
+    """Return how far from an obstacle its C-obstacle polygon reaches at most (its arcs')."""
+    return radius / math.cos(arc_half_angle(quad_segs))
+
+
 def outer_arc_error(radius: float, quad_segs: int = DEFAULT_QUAD_SEGS) -> float:
     """Return how far a circumscribed polygonal arc of ``radius`` strays outside the arc."""
-    return radius * (1.0 / math.cos(math.pi / (4 * quad_segs)) - 1.0)
+    return outer_radius(radius, quad_segs) - radius
 
 
 def c_obstacles(obstacles: Iterable[Sequence[Sequence[float]]], platform_radius: float,
                 quad_segs: int = DEFAULT_QUAD_SEGS) -> list[Polygon]:
     """Return each obstacle grown by the platform disc (conservatively, see module doc)."""
-    grow = platform_radius / math.cos(math.pi / (4 * quad_segs))
+    grow = outer_radius(platform_radius, quad_segs)
     return [Polygon(o).buffer(grow, quad_segs=quad_segs) for o in obstacles]
 
 

@@ -5,12 +5,13 @@ the circumscribed disc of radius rho. Growing a polygon by a disc makes circular
 its convex vertices; they are approximated by polygons with ``quad_segs`` segments per
 quarter circle, each arc of angle at most pi / 2 / quad_segs:
 
-- C-obstacles are grown by rho / cos(pi / (4 quad_segs)), so the polygon *circumscribes* the
-  true arcs: it contains the true C-obstacle and exceeds it by at most
-  ``rho * (1 / cos(pi / (4 quad_segs)) - 1)`` (safe: never too small).
+- C-obstacles are grown by rho / cos(a), a = 3 pi / (8 quad_segs) the largest half-angle of
+  a segment of shapely's arcs (:func:`mp_msgs_py.workspace.arc_half_angle`), so the polygon
+  *circumscribes* the true arcs: it contains the true C-obstacle and exceeds it by at most
+  ``rho * (1 / cos(a) - 1)`` (safe: never too small).
 - C-targets use shapely's inscribed arcs: the polygon lies inside the true C-target and
-  misses at most ``r * (1 - cos(pi / (4 quad_segs)))`` of it (safe: every configuration in
-  it does see the track).
+  misses at most ``r * (1 - cos(a))`` of it (safe: every configuration in it does see the
+  track).
 
 The boundary of S is shrunk by rho; for a convex S the result is exact. C-obstacles and the
 free space live in :mod:`mp_msgs_py.workspace` (the pursuit needs them too) and are
@@ -24,27 +25,41 @@ from shapely.geometry import LineString, MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
 # C-obstacles and the free space are shared with the pursuit (mp_msgs_py.workspace).
-from mp_msgs_py.workspace import c_obstacles, DEFAULT_QUAD_SEGS, free_space, outer_arc_error  # noqa: F401 (re-exported: the planner's C-space API)
+from mp_msgs_py.workspace import (  # noqa: F401 (re-exported: the planner's C-space API)
+    arc_half_angle,
+    c_obstacles,
+    DEFAULT_QUAD_SEGS,
+    free_space,
+    outer_arc_error,
+    outer_radius,
+)
 
 PLANNING_QUAD_SEGS = 4
 """Segments per quarter circle of the C-obstacles the planner decomposes.
 
 The cells are mostly made by the obstacles' arc vertices: with 4 instead of 8 segments the
-paper map has 79 cells instead of 145 and a replan takes about 0.7 of the time, for a
-conservative error of rho (sec(pi / 16) - 1), 3.5 mm for the default platform (against
-0.86 mm). C-targets keep the default: their inscribed error is r (1 - cos(pi / 4q)).
+paper map has about half the cells and a replan takes about 0.7 of the time, for a larger
+conservative error (:func:`outer_arc_error`). C-targets keep the default: their inscribed
+error is :func:`inner_arc_error`.
 """
 
 
 def planning_free_space(boundary: Sequence[Sequence[float]], obstacles: Sequence,
                         platform_radius: float) -> BaseGeometry:
-    """Return the C_free the planner decomposes (C-obstacles with PLANNING_QUAD_SEGS)."""
-    return free_space(boundary, obstacles, platform_radius, PLANNING_QUAD_SEGS)
+    """Return the C_free the planner decomposes (C-obstacles with PLANNING_QUAD_SEGS).
+
+    It lies inside every controller's C_free (:func:`free_space` with the default arcs, for
+    any platform up to ``platform_radius``), so that no plan leads where a pursuit's own
+    check refuses to go: a coarser circumscribed arc does not contain a finer one (it is
+    tangent where the finer one has a vertex), so the obstacles are grown around the finer
+    arcs' vertices, :func:`outer_radius` from the corner.
+    """
+    return free_space(boundary, obstacles, outer_radius(platform_radius), PLANNING_QUAD_SEGS)
 
 
 def inner_arc_error(radius: float, quad_segs: int = DEFAULT_QUAD_SEGS) -> float:
     """Return how far an inscribed polygonal arc of ``radius`` falls inside the arc."""
-    return radius * (1.0 - math.cos(math.pi / (4 * quad_segs)))
+    return radius * (1.0 - math.cos(arc_half_angle(quad_segs)))
 
 
 def hypothesis_region(points: Sequence[Sequence[float]], half_width: float = 0.0) -> BaseGeometry:
