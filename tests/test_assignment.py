@@ -1,15 +1,14 @@
 """The planner's upper-level rules (assignment.py) against direct computations."""
 
-import math
 
 import numpy as np
 import pytest
 
 from mp_msgs_py.domain import TrackEstimate
+from mp_msgs_py.hypothesis import hypothesis_band
 from mp_msgs_py.scenario import load_scenario
 from mp_msgs_py.workspace import exit_time, free_space
 from mp_planner.assignment import (
-    hypothesis_of,
     pick_pursuer,
     plan_free_pursuers,
     PursuerInfo,
@@ -40,17 +39,6 @@ def test_pick_pursuer_takes_the_shortest_interception():
         assert times[best] == pytest.approx(t)
 
 
-def test_hypothesis_is_the_rest_of_the_line_inside_s():
-    track = TrackEstimate(3, 10.0, 2.0, 5.0, 0.2, 0.0, (1e-4, 0, 0, 1e-4), (1e-6, 0, 0, 1e-6))
-    hyp = hypothesis_of(track, SC.boundary)
-    assert hyp.track_id == 3
-    assert hyp.points[0] == (2.0, 5.0)
-    assert hyp.points[1] == pytest.approx((10.0, 5.0))
-    # Two sigma of the position at the far end (40 s ahead), or the 5 cm floor.
-    assert hyp.half_width == pytest.approx(max(2 * math.sqrt(1e-4 + 1e-6 * 40 ** 2), 0.05))
-    assert hypothesis_of(TrackEstimate(3, 0.0, 10.5, 5.0, 0.2, 0.0), SC.boundary) is None
-
-
 def test_seen_by_uses_the_disc_and_margin():
     pursuers = {0: info(5.0, 5.0, r=1.0), 1: info(8.0, 8.0, r=1.0)}
     tracks = [TrackEstimate(7, 0.0, 6.2, 5.0, 0.1, 0.0)]
@@ -60,7 +48,7 @@ def test_seen_by_uses_the_disc_and_margin():
 
 def test_one_observer_per_track_and_not_the_one_that_sees_it():
     track = TrackEstimate(1, 0.0, 1.0, 8.0, 0.15, 0.0)
-    hyp = hypothesis_of(track, SC.boundary)
+    hyp = hypothesis_band(track, SC.boundary)
     near = {0: info(5.0, 6.5), 1: info(6.0, 6.5)}  # both a short way from the line y = 8
     everyone = [near[0], near[1]]
     w = Weights(5.0, 1.0, 1.0)

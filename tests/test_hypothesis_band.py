@@ -127,9 +127,6 @@ def test_tracker_and_planner_give_the_same_band():
     assert planner_side.track_id == tracker_side.track_id
     assert np.allclose(planner_side.points, tracker_side.points, atol=1e-9)
     assert planner_side.half_width == pytest.approx(tracker_side.half_width, rel=1e-9)
-    # And the track's own (the markers' until they call the function) is the same band.
-    points, half_width = track.hypothesis(now, SQUARE)
-    assert points == list(tracker_side.points) and half_width == tracker_side.half_width
 
 
 @pytest.mark.parametrize('late', [0.05, 0.5, 3.0])

@@ -14,9 +14,11 @@ import math
 from typing import Mapping, Sequence
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 from shapely.geometry.base import BaseGeometry
 
 from mp_msgs_py.domain import TrackEstimate
+from mp_msgs_py.hypothesis import TrackHypothesis
 from mp_msgs_py.workspace import exit_time
 from mp_planner.channel import Weights
 from mp_planner.replan import (
@@ -24,7 +26,6 @@ from mp_planner.replan import (
     DetectionPlan,
     plan_detection,
     PursuerState,
-    TrackHypothesis,
 )
 from mp_pursuit.intercept import solve, Status
 
@@ -53,6 +54,33 @@ def pick_pursuer(track: TrackEstimate, pursuers: Mapping[int, PursuerInfo],
                                                                 sol.time < best[1]):
             best = (i, sol.time)
     return best
+
+
+def interception_time(track: TrackEstimate, pursuer: PursuerInfo,
+                      boundary: Sequence[Sequence[float]]) -> float:
+    """Return the predicted interception time of ``track`` by ``pursuer`` (inf: none)."""
+    horizon = exit_time(np.asarray(boundary), track.x, track.y, track.vx, track.vy)
+    sol = solve(pursuer.x, pursuer.y, pursuer.theta, pursuer.v_max, pursuer.w_max, track.x,
+                track.y, track.vx, track.vy, horizon)
+    return sol.time if sol.status in (Status.OK, Status.ALREADY_THERE) else math.inf
+
+
+def assign_by_time(pursuers: Sequence[int], tracks: Sequence[int],
+                   times: Mapping[tuple[int, int], float]) -> list[tuple[int, int]]:
+    """Return ``(pursuer, track)`` pairs: the most tracks caught, then the least total time.
+
+    One optimal assignment (scipy's Hungarian solver) over every free pursuer and open
+    track, instead of one track after another: a pursuer that is the fastest for two tracks
+    takes the one where it matters more. Pairs with no interception are never made.
+    """
+    if not pursuers or not tracks:
+        return []
+    finite = [v for v in times.values() if math.isfinite(v)]
+    # A cost above any sum of finite times makes "one more catch" always worth more.
+    miss = 1.0 + len(tracks) * (max(finite, default=0.0) + 1.0)
+    cost = np.array([[min(times[(i, tid)], miss) for tid in tracks] for i in pursuers])
+    rows, cols = linear_sum_assignment(cost)
+    return [(pursuers[r], tracks[c]) for r, c in zip(rows, cols) if cost[r, c] < miss]
 
 
 def nearest_pursuer(track: TrackEstimate,
@@ -121,15 +149,3 @@ def seen_by(pursuers: Mapping[int, PursuerInfo], tracks: Sequence[TrackEstimate]
     return {i: {t.track_id for t in tracks
                 if math.hypot(t.x - p.x, t.y - p.y) <= p.sensor_radius + margin}
             for i, p in pursuers.items()}
-
-
-def hypothesis_of(track: TrackEstimate, boundary: Sequence[Sequence[float]],
-                  sigmas: float = 2.0) -> TrackHypothesis | None:
-    """Return the rest of a track's line inside S as a band, or None once it has left."""
-    leave = exit_time(np.asarray(boundary), track.x, track.y, track.vx, track.vy)
-    if not math.isfinite(leave) or leave <= 0.0:
-        return None
-    far = (track.x + track.vx * leave, track.y + track.vy * leave)
-    var = track.position_cov[0] + track.velocity_cov[0] * leave ** 2
-    return TrackHypothesis(track.track_id, ((track.x, track.y), far),
-                           max(sigmas * math.sqrt(max(var, 0.0)), 0.05))

@@ -11,12 +11,11 @@ them once per track and sampling instant).
 
 from dataclasses import dataclass, field
 import math
-from typing import Optional, Sequence
+from typing import Optional
 
 import numpy as np
 
 from mp_msgs_py.domain import Detection, TrackEstimate
-from mp_msgs_py.hypothesis import hypothesis_band, SIGMAS
 from mp_tracker.events import counted, Event, events
 
 Fit = tuple[np.ndarray, np.ndarray, float, float, float]
@@ -129,12 +128,3 @@ class Track:
         vp = var_p + var_v * (t - tc) ** 2
         return TrackEstimate(self.track_id, t, float(p[0]), float(p[1]), float(v[0]),
                              float(v[1]), (vp, 0.0, 0.0, vp), (var_v, 0.0, 0.0, var_v))
-
-    def hypothesis(self, t: float, boundary: Sequence[Sequence[float]],
-                   sigmas: float = SIGMAS) -> Optional[tuple[list[tuple[float, float]], float]]:
-        """Return the band of :func:`mp_msgs_py.hypothesis.hypothesis_band` as (points, width).
-
-        Kept for the node's markers until they call ``hypothesis_band`` themselves.
-        """
-        band = hypothesis_band(self.estimate(t), boundary, sigmas=sigmas)
-        return None if band is None else (list(band.points), band.half_width)
