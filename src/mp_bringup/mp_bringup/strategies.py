@@ -27,8 +27,9 @@ class Strategy:
 
 
 STRATEGIES = {s.name: s for s in (
-    Strategy('paper', "the paper's method (every stage's default): observe hypothesised "
-             'tracks, re-place for coverage, the shortest predicted interception pursues'),
+    Strategy('paper', "the paper's method: observe hypothesised tracks, re-place for "
+             'coverage, the shortest predicted interception pursues',
+             {'planner': {'strategy': 'paper'}}),
     Strategy('static', 'the optimised placement, sensors never move, nobody pursues '
              '(detection only, captures off)',
              {'planner': {'strategy': 'static'}, 'sim': {'captures': False}},
@@ -40,6 +41,16 @@ STRATEGIES = {s.name: s for s in (
     Strategy('greedy', 'the nearest free pursuer chases each confirmed track with pure '
              'pursuit; no observers, no coverage term',
              {'planner': {'strategy': 'greedy'}, 'pursuit': {'law': 'pure_pursuit'}}),
+    Strategy('catch', 'beyond the paper: the pursuers not pursuing sweep strips of S; a '
+             'track is pursued once its line is tight (one event), the pursuers assigned '
+             'together by interception time (Hungarian), a freed pursuer taking over when '
+             'faster', {'planner': {'strategy': 'catch'}}),
+    Strategy('catch-station', 'ablation: catch, but the free pursuers park at stations of '
+             'maximum P_S^1 (re-placed when the team changes) instead of sweeping',
+             {'planner': {'strategy': 'catch', 'detection': 'station'}}),
+    Strategy('catch-confirmed', 'ablation: catch, but a track is pursued only once confirmed '
+             '(k_confirm events), as the paper does',
+             {'planner': {'strategy': 'catch', 'pursue_events': 3}}),
     Strategy('clairvoyant', "bound: every target's line known at its entry; pursuers "
              'assigned to sequences of targets to maximise captures', bound='assignment'),
     Strategy('entry-bound', 'bound: a target counts when some pursuer, leaving its initial '
@@ -47,5 +58,5 @@ STRATEGIES = {s.name: s for s in (
 )}
 """Every strategy by name, in the tables' order."""
 
-DEFAULT_STRATEGIES = ('paper', 'static', 'static-random', 'greedy', 'clairvoyant',
+DEFAULT_STRATEGIES = ('paper', 'catch', 'static', 'static-random', 'greedy', 'clairvoyant',
                       'entry-bound')

@@ -40,6 +40,12 @@ MAX_MESSAGE = 300
 MAX_INT_DIGITS = 30
 """Longest integer literal the YAML reader converts."""
 NAME_PATTERN = re.compile(r'[A-Za-z0-9][A-Za-z0-9_.-]{0,63}')
+
+STRATEGIES = ('catch', 'paper', 'greedy', 'static')
+"""How a run uses its pursuers (the planner's ``strategy``): ``paper`` is the paper's method,
+``catch`` the project's, ``greedy`` and ``static`` the mission benchmark's baselines."""
+DEFAULT_STRATEGY = 'catch'
+"""The strategy of a scenario that names none (the planner's parameter overrides it)."""
 """A scenario's or a pursuer's name: it names the run's folder and appears in logs."""
 
 
@@ -287,6 +293,7 @@ class Scenario:
     duration: float
     step: float
     seed: int
+    strategy: str = DEFAULT_STRATEGY
 
     @property
     def workspace(self) -> Polygon:
@@ -679,8 +686,12 @@ def _load_yaml(text: str, source: str) -> Any:
 def parse_scenario(tree: Any, source: str = '<scenario>') -> Scenario:
     """Validate an already loaded tree (as from YAML) into a :class:`Scenario`."""
     r = _Reader(source)
-    top = r.mapping(tree, '', 1, _TOP_REQUIRED)
+    top = r.mapping(tree, '', 1, _TOP_REQUIRED, ('strategy',))
     name = r.name(top, 'name', '')
+    strategy = top.get('strategy', DEFAULT_STRATEGY)
+    if strategy not in STRATEGIES:
+        r.fail('strategy', f'must be one of {", ".join(STRATEGIES)}, got {_brief(strategy)}',
+               _line_of(top, 'strategy'))
 
     ws = r.mapping(top['workspace'], 'workspace', _line_of(top, 'workspace'),
                    ('boundary',), ('obstacles',))
@@ -770,7 +781,7 @@ def parse_scenario(tree: Any, source: str = '<scenario>') -> Scenario:
         k_confirm=k_confirm, k_coverage=k_coverage,
         capture_threshold=capture['threshold'], capture_timeframe=capture['timeframe'],
         **weights, duration=duration, step=step,
-        seed=r.integer(sim, 'seed', 'simulation', BOUNDS['simulation.seed']))
+        seed=r.integer(sim, 'seed', 'simulation', BOUNDS['simulation.seed']), strategy=strategy)
 
 
 def _parse_targets(r: _Reader, top: _Map, region: Polygon, v_pursuer: float) -> TargetModel:

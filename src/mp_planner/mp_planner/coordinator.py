@@ -15,9 +15,11 @@ from typing import Optional, TYPE_CHECKING
 from mp_msgs_py import names
 from mp_msgs_py.cadence import Cadence
 from mp_msgs_py.domain import TrackEstimate, UnicycleState
+from mp_msgs_py.hypothesis import hypothesis_band
 from mp_msgs_py.scenario import Scenario
 from mp_planner.assignment import (
-    hypothesis_of,
+    assign_by_time,
+    interception_time,
     nearest_pursuer,
     pick_pursuer,
     plan_free_pursuers,
@@ -27,7 +29,9 @@ from mp_planner.assignment import (
 from mp_planner.channel import Weights
 from mp_planner.cspace import planning_free_space
 from mp_planner.decomposition import Decomposition
+from mp_planner.patrol import Patrol
 from mp_planner.replan import CellCache
+from mp_planner.stations import Station, Stations
 
 if TYPE_CHECKING:
     from mp_planner.stage import PlannerConfig
@@ -61,6 +65,8 @@ class Coordinator:
     def __init__(self, scenario: Scenario, config: 'PlannerConfig'):
         self.scenario = scenario
         self.config = config
+        self.strategy = config.strategy or scenario.strategy
+        """The strategy played: the parameter's, else the scenario's."""
         self.hypothesis_events = config.hypothesis_events
         self.track_timeout = config.track_timeout
         self._cadence = Cadence(1.0 / config.replan_rate)
@@ -79,6 +85,8 @@ class Coordinator:
         self._dirty = False
         self.replans = 0
         self.cells = CellCache(config.cell_cache)
+        self._stations: Optional[Stations] = None  # the catch strategy's, made on first use
+        self._patrol: Optional[Patrol] = None
 
     def set_pose(self, index: int, state: UnicycleState) -> None:
         """Record pursuer ``index``'s latest state."""
@@ -113,7 +121,8 @@ class Coordinator:
         if track is None and at is not None:
             t, x, y = at
             near = sorted((math.hypot(tr.at(t)[0] - x, tr.at(t)[1] - y), tid)
-                          for tid, tr in self.confirmed.items() if tid not in self.captured)
+                          for tid, tr in {**self.partial, **self.confirmed}.items()
+                          if tid not in self.captured)
             if near and near[0][0] <= CAPTURE_GATE:
                 track = near[0][1]
                 for i in [i for i, tid in self.assigned.items() if tid == track]:
@@ -139,16 +148,18 @@ class Coordinator:
             for tid in [tid for tid, tr in store.items() if t - tr.stamp > self.track_timeout]:
                 del store[tid]
         for i, tid in list(self.assigned.items()):
-            if tid not in self.confirmed:
+            if tid not in self.confirmed and tid not in self.partial:
                 del self.assigned[i]
                 out.notes.append(f'pursuer_{i}: track_{tid} lost or left S: back to detection')
         info = {i: PursuerInfo(s.x, s.y, s.theta, p.sensor_radius, p.v_max, p.w_max)
                 for i, (s, p) in enumerate(zip([self.poses[i] for i in range(len(sc.pursuers))],
                                                sc.pursuers))}
         taken = set(self.assigned.values()) | self.captured
-        strategy = self.config.strategy
+        strategy = self.strategy
+        if strategy == 'catch':
+            self._assign_together(t, info, out)
         for tid, track in sorted(self.confirmed.items()):
-            if tid in taken or strategy == 'static':
+            if tid in taken or strategy in ('static', 'catch'):
                 continue
             free = {i: p for i, p in info.items() if i not in self.assigned}
             if strategy == 'greedy':
@@ -165,7 +176,7 @@ class Coordinator:
         # Only the paper's method observes hypothesised tracks (the baselines stay put).
         for tid, track in sorted(self.partial.items() if strategy == 'paper' else ()):
             if self.events.get(tid, 0) >= self.hypothesis_events:
-                hyp = hypothesis_of(_at(track, t), sc.boundary)
+                hyp = hypothesis_band(track, sc.boundary, t)
                 if hyp is not None:
                     hyps.append(hyp)
                     current.append(_at(track, t))
@@ -174,11 +185,29 @@ class Coordinator:
         live = {h.track_id for h in hyps}
         self._observing = {i: (tid, n) for i, (tid, n) in self._observing.items()
                            if i in free and tid in live and self.events.get(tid, 0) == n}
-        plans = plan_free_pursuers(
-            sc.boundary, self._free, free, list(info.values()), hyps, sc.k_coverage,
-            self._weights, seen_by(free, current),
-            {i: tid for i, (tid, _) in self._observing.items()}, self.cells) \
-            if free and strategy == 'paper' else {}
+        stations = {}
+        if strategy == 'catch':
+            # The others are re-placed for coverage whenever the team changes: no observers.
+            c = self.config
+            where = {i: (p.x, p.y) for i, p in info.items()}
+            if c.detection == 'patrol':
+                if self._patrol is None:
+                    self._patrol = Patrol(self._free)
+                stations = {i: Station(w[-1], tuple(w), 0.0)
+                            for i, w in self._patrol.plans(where, sorted(free)).items()}
+            else:
+                if self._stations is None:
+                    self._stations = Stations(sc.boundary, self._free)
+                stations = self._stations.choose(
+                    where, {i: p.sensor_radius for i, p in info.items()}, sorted(free),
+                    c.station_k, c.station_weight, self._weights.w3)
+            plans = {}
+        else:
+            plans = plan_free_pursuers(
+                sc.boundary, self._free, free, list(info.values()), hyps, sc.k_coverage,
+                self._weights, seen_by(free, current),
+                {i: tid for i, (tid, _) in self._observing.items()}, self.cells) \
+                if free and strategy == 'paper' else {}
         for i, plan in plans.items():
             if plan.channel.credited and i not in self._observing:
                 tid = min(plan.channel.credited)
@@ -188,6 +217,8 @@ class Coordinator:
         for i in info:
             if i in self.assigned:
                 mode, target = 'pursue', self.assigned[i]
+            elif i in stations:
+                out.plans[i], mode, target = list(stations[i].waypoints), 'detect', names.NO_TARGET
             else:
                 plan = plans.get(i)
                 out.plans[i] = list(plan.waypoints) if plan is not None else []
@@ -204,6 +235,53 @@ class Coordinator:
         out.hypotheses = len(hyps)
         self.replans += 1
         return out
+
+
+    def pursuable(self) -> dict[int, TrackEstimate]:
+        """Return the tracks the catch strategy may pursue: confirmed, or tight enough.
+
+        A partial track with ``pursue_events`` events whose velocity is known to within
+        ``pursue_speed_std`` is a target's line, not clutter (clutter rarely lines up five
+        times in a row, and never at a steady speed for long).
+        """
+        c = self.config
+        out = {tid: tr for tid, tr in self.confirmed.items() if tid not in self.captured}
+        for tid, tr in self.partial.items():
+            std = math.sqrt(max(tr.velocity_cov[0], tr.velocity_cov[3], 0.0))
+            if tid not in self.captured and self.events.get(tid, 0) >= c.pursue_events \
+                    and std <= c.pursue_speed_std:
+                out[tid] = tr
+        return out
+
+    def _assign_together(self, t: float, info: dict[int, PursuerInfo], out: Decision) -> None:
+        """Assign pursuers to pursuable tracks as one problem (Hungarian on interception times).
+
+        A pursuit goes on until its track is captured or lost, except that a pursuer that
+        became free takes it over when that is ``reassign_gain`` seconds faster.
+        """
+        tracks = self.pursuable()
+        # Pursuits of tracks no longer pursuable (a partial track's line loosened) end.
+        for i, tid in list(self.assigned.items()):
+            if tid not in tracks and tid not in self.confirmed:
+                del self.assigned[i]
+        boundary = self.scenario.boundary
+        times = {(i, tid): interception_time(_at(tr, t), p, boundary)
+                 for tid, tr in tracks.items() for i, p in info.items()}
+        for i, tid in list(self.assigned.items()):
+            now = times.get((i, tid), math.inf)
+            free = [j for j in info if j not in self.assigned]
+            best = min(free, key=lambda j: times[(j, tid)], default=None)
+            if best is not None and times[(best, tid)] < now - self.config.reassign_gain:
+                del self.assigned[i]
+                self.assigned[best] = tid
+                out.notes.append(f'track_{tid}: pursuer_{best} takes over from pursuer_{i} '
+                                 f'({times[(best, tid)]:.1f} s instead of {now:.1f} s)')
+        free = [i for i in sorted(info) if i not in self.assigned]
+        open_tracks = [tid for tid in sorted(tracks) if tid not in self.assigned.values()]
+        for i, tid in assign_by_time(free, open_tracks, times):
+            self.assigned[i] = tid
+            out.notes.append(f'track_{tid} pursued by pursuer_{i} (predicted interception in '
+                             f'{times[(i, tid)]:.1f} s)')
 
 
 def _at(track: TrackEstimate, t: float) -> TrackEstimate:

@@ -12,7 +12,7 @@ from typing import Optional
 
 from mp_msgs_py.config import param, StageConfig
 from mp_msgs_py.domain import Capture, TrackEstimate, UnicycleState
-from mp_msgs_py.scenario import Scenario
+from mp_msgs_py.scenario import Scenario, STRATEGIES
 from mp_planner.coordinator import Coordinator, Decision
 
 
@@ -33,11 +33,34 @@ class PlannerConfig(StageConfig):
         16, "Decompositions (and their cells' heading intervals) kept between replans, by "
         'sensor radius and hypotheses; 0 keeps none', low=0, high=100000)
     strategy: str = param(
-        'paper', "How the pursuers are used: paper (the paper's method: observe hypothesised "
+        '', "How the pursuers are used (empty: the scenario's strategy field, catch when it "
+        "names none): paper (the paper's method: observe hypothesised "
         'tracks, re-place for coverage, the shortest predicted interception pursues), static '
         '(the sensors never move and nobody pursues: detection only), greedy (the nearest '
-        'free pursuer chases each confirmed track; no observers, no coverage term)',
-        choices=('paper', 'static', 'greedy'))
+        'free pursuer chases each confirmed track; no observers, no coverage term), catch '
+        '(pursue a track as soon as its line is tight, the pursuers assigned together by '
+        'interception time; the others re-placed for coverage whenever the team changes)',
+        choices=('', *STRATEGIES))
+    pursue_events: int = param(
+        1, 'catch: detection events after which a track is pursued (the tracker confirms '
+        'after k_confirm; the paper pursues only then)', low=1, high=100)
+    pursue_speed_std: float = param(
+        0.05, 'catch: a partial track is pursued only when the standard deviation of its '
+        'velocity (per axis) is at most this: a tight line, not clutter or a fragment',
+        unit='m/s', low=0.0, high=10.0)
+    detection: str = param(
+        'patrol', 'catch: what the pursuers not pursuing do: patrol (sweep strips of S back '
+        'and forth: a moving disc meets more lines) or station (park where the coverage '
+        'P_S^station_k is largest)', choices=('patrol', 'station'))
+    station_k: int = param(
+        1, 'catch: the k of the coverage P_S^k that the pursuers not pursuing are re-placed '
+        'to maximise (1: detect as many targets as possible once)', low=1, high=10)
+    station_weight: float = param(
+        20.0, 'catch: weight of the coverage gain against the distance driven (per metre) '
+        'when re-placing a pursuer', low=0.0, high=1e6)
+    reassign_gain: float = param(
+        2.0, 'catch: a pursuit is handed to a pursuer that became free when that shortens '
+        'the predicted interception by more than this', unit='s', low=0.0, high=1e6)
 
 
 @dataclass

@@ -2,17 +2,19 @@
 
 A visibility graph: the free space's boundary vertices, joined where the straight segment
 between them stays in the free space. The map is static, so the vertex graph is built once;
-a query only joins the start and the goal to the vertices they see, then runs Dijkstra
-(networkx). The route is a shortest path among polygonal obstacles (Lozano-Perez and
-Wesley), so it needs no smoothing. Other robots are discs a query may give: segments that
-pass closer to one than its clearance are not used (robots get no vertices of their own,
-so the route goes around them by the map's vertices, or there is none).
+a query only joins the start and the goal to the vertices they see (one vectorised
+visibility test), then runs Dijkstra (scipy's, on a sparse matrix). The route is a shortest
+path among polygonal obstacles (Lozano-Perez and Wesley), so it needs no smoothing. Other
+robots are discs a query may give: segments that pass closer to one than its clearance are
+not used (robots get no vertices of their own, so the route goes around them by the map's
+vertices, or there is none).
 """
 
 from typing import Optional, Sequence
 
-import networkx as nx
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 import shapely
 from shapely.geometry import LineString
 from shapely.geometry.base import BaseGeometry
@@ -27,17 +29,24 @@ class DetourPlanner:
 
     def __init__(self, free: BaseGeometry):
         self._free = prep(free)
+        self._geom = free
+        shapely.prepare(self._geom)  # for the vectorised predicates below
         self._vertices = [tuple(c) for c in shapely.get_coordinates(free.boundary)]
         self._vertices = list(dict.fromkeys(self._vertices))
-        edges = []
-        for i, p in enumerate(self._vertices):
-            for j in range(i + 1, len(self._vertices)):
-                if self._free.covers(LineString([p, self._vertices[j]])):
-                    edges.append((i, j))
-        self._edges = np.array(edges, dtype=int).reshape(-1, 2)
         xy = np.array(self._vertices, dtype=float).reshape(-1, 2)
+        n = len(xy)
+        i, j = np.triu_indices(n, k=1)
+        # Every vertex pair at once (shapely's vectorised predicate on a prepared geometry).
+        seen = self._covers(xy[i], xy[j]) if n > 1 else np.zeros(0, dtype=bool)
+        self._edges = np.stack([i[seen], j[seen]], axis=1).astype(int).reshape(-1, 2)
         self._xy = xy
         self._length = np.hypot(*(xy[self._edges[:, 1]] - xy[self._edges[:, 0]]).T)
+
+    def _covers(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Return, per segment a-b, whether it stays in the free space."""
+        if not len(a):
+            return np.zeros(0, dtype=bool)
+        return shapely.covers(self._geom, shapely.linestrings(np.stack([a, b], axis=1)))
 
     def route(self, start: Sequence[float], goal: Sequence[float],
               blocked: Sequence[Disc] = ()) -> Optional[list[tuple[float, float]]]:
@@ -54,27 +63,29 @@ class DetourPlanner:
         if self._free.covers(LineString([start, goal])) and \
                 _clear(np.array([start]), np.array([goal]), direct).all():
             return [goal]
-        g = nx.Graph()
-        g.add_nodes_from(range(len(self._vertices)))
+        n = len(self._vertices)
         ok = _clear(self._xy[self._edges[:, 0]], self._xy[self._edges[:, 1]], discs)
-        g.add_weighted_edges_from((int(i), int(j), float(w)) for (i, j), w in
-                                  zip(self._edges[ok], self._length[ok]))
-        for name, p, own in (('start', start, first), ('goal', goal, last)):
-            g.add_node(name)
-            seen = [i for i, v in enumerate(self._vertices)
-                    if self._free.covers(LineString([p, v]))]
-            if not seen:
-                continue
-            ends = self._xy[seen]
-            clear = _clear(np.repeat([p], len(seen), axis=0), ends, own)
-            for i, v, c in zip(seen, ends, clear):
-                if c:
-                    g.add_edge(name, i, weight=float(np.hypot(*(v - p))))
-        try:
-            path = nx.shortest_path(g, 'start', 'goal', weight='weight')
-        except nx.NetworkXNoPath:
+        rows, cols, weights = [self._edges[ok, 0]], [self._edges[ok, 1]], [self._length[ok]]
+        for node, p, own in ((n, start, first), (n + 1, goal, last)):
+            ends = self._xy
+            here = np.repeat([p], n, axis=0)
+            seen = self._covers(here, ends) & _clear(here, ends, own)
+            idx = np.flatnonzero(seen)
+            rows.append(np.full(len(idx), node))
+            cols.append(idx)
+            # A zero weight would be no edge at all in a sparse matrix: a start on a vertex.
+            weights.append(np.maximum(np.hypot(*(self._xy[idx] - np.asarray(p)).T), 1e-12))
+        graph = csr_matrix((np.concatenate(weights), (np.concatenate(rows),
+                                                      np.concatenate(cols))),
+                           shape=(n + 2, n + 2))
+        dist, pred = dijkstra(graph, directed=False, indices=n, return_predecessors=True)
+        if not np.isfinite(dist[n + 1]):
             return None
-        return [self._vertices[i] for i in path[1:-1]] + [goal]
+        path, node = [], pred[n + 1]
+        while node != n:
+            path.append(self._vertices[node])
+            node = pred[node]
+        return path[::-1] + [goal]
 
 
 def _relaxed(discs: np.ndarray, p: Sequence[float]) -> np.ndarray:

@@ -36,6 +36,8 @@ class PursuitPorts:
             Topic(self._plan, Path, qos.LATCHED_STATE),
             Topic(self._target, Int32, qos.LATCHED_STATE),
             Topic(names.TRACKS_CONFIRMED, Odometry, qos.SENSOR_STREAM),
+            # A strategy may pursue a partial track (one whose line is already tight).
+            Topic(names.TRACKS_PARTIAL, Odometry, qos.SENSOR_STREAM),
             *(Topic(t, Odometry, qos.SENSOR_STREAM) for t in self._others)]
         self.publications = [Topic(self.cmd_topic, Twist, qos.COMMAND),
                              Topic(self._point, PointStamped, qos.LATCHED_STATE),

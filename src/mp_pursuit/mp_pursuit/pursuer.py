@@ -141,11 +141,20 @@ class Pursuer:
 
     def _safe(self, s: UnicycleState, v: float, w: float,
               heading: Optional[float] = None) -> bool:
-        """Return whether the next steps keep the platform in C_free and off other robots."""
-        dt = 4.0 * self.period
-        h = s.theta + 0.5 * w * dt if heading is None else heading
-        x, y = s.x + v * dt * math.cos(h), s.y + v * dt * math.sin(h)
-        if not self._free_prep.covers(LineString([(s.x, s.y), (x, y)])):
+        """Return whether the next steps keep the platform in C_free and off other robots.
+
+        The path checked is the arc the command drives, step by step (its chords), not one
+        chord over all the steps: a turn away from an edge takes effect slowly, and a chord
+        at the mean heading of four steps cut a robot 0.3 mm from S's edge into it.
+        """
+        dt = self.period
+        points = [(s.x, s.y)]
+        x, y = s.x, s.y
+        for k in range(4):
+            h = s.theta + w * dt * (k + 0.5) if heading is None else heading
+            x, y = x + v * dt * math.cos(h), y + v * dt * math.sin(h)
+            points.append((x, y))
+        if not self._free_prep.covers(LineString(points)):
             return False
         need = self.spec.platform_radius + SEPARATION
         for ox, oy, r in self.others.values():

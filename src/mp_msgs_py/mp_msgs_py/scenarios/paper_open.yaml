@@ -2,6 +2,10 @@
 # platforms, two targets entering at different places, headings and speeds.
 # Units: metres, seconds, radians (REP 103); positions in the map frame.
 name: paper_section_v_open
+# How the pursuers are used (the planner's strategy; its parameter overrides this):
+# paper, the paper's method, so that this run is its Section V narrative. Without the
+# field a scenario plays catch, the project's default (see the README's strategy section).
+strategy: paper
 
 workspace:
   # Convex polygon S (either orientation; stored counter-clockwise).
