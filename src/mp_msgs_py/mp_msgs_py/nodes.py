@@ -108,9 +108,20 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
         if node is not None:
             if on_exit is not None:
                 on_exit(node)
+            _log_refused(node)
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def _log_refused(node: Node) -> None:
+    """Log how many messages the node's ports refused, by topic (nothing if none)."""
+    refused = getattr(getattr(node, 'ports', None), 'refused', None)
+    if refused is not None and refused.count:
+        # The context may be shut down already (a signal): log without /rosout.
+        rclpy.logging.get_logger(node.get_name()).warn(
+            f'{refused.count} messages refused in all: ' + ', '.join(
+                f'{topic} {n}' for topic, n in refused.by_topic.most_common(5)))
 
 
 _TYPE_NAMES = {

@@ -50,9 +50,17 @@ def connect(node: Any, ports: Ports, counted: Callable[[Callable], Callable] = l
     Every subscription hands its messages to ``ports.take`` (wrapped by ``counted``, the
     lockstep gate's count of taken messages), then calls ``on_taken(topic)``; ``resolve``
     maps a run-relative topic to the name the node uses (a node in a pursuer's namespace).
+    A message the ports refused (their ``refused``, :class:`mp_msgs_py.validation.Refusals`)
+    is logged as a warning with the count so far, at most once a second.
     """
+    refused = getattr(ports, 'refused', None)
+
     def take(topic: str, msg: Any) -> None:
         ports.take(topic, msg)
+        if refused is not None and refused.count != refused.logged:
+            news = refused.news()
+            if news is not None:
+                node.get_logger().warn(news, throttle_duration_sec=1.0)
         if on_taken is not None:
             on_taken(topic)
 

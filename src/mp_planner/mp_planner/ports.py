@@ -5,6 +5,9 @@ Per pursuer: ``plan`` (nav_msgs/Path, at every replan while it does not pursue),
 latched and published when they change; and ``planner/status`` (diagnostic_msgs/
 DiagnosticArray, every pursuer's mode and target stamped with the decision's sim time) at
 every replan, so that a change is timed by sim time, not by its arrival.
+
+What it takes is checked (:mod:`mp_msgs_py.validation`: finite values, well-formed ids,
+semidefinite covariances); a message that fails is dropped and counted (``refused``).
 """
 
 from typing import Any, Optional
@@ -13,7 +16,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry, Path
 from std_msgs.msg import Int32, Int32MultiArray, String
 
-from mp_msgs_py import conversions as cv, names, qos
+from mp_msgs_py import conversions as cv, names, qos, validation
 from mp_msgs_py.ports import Outbox, Topic
 from mp_msgs_py.scenario import Scenario
 from mp_planner.coordinator import Decision
@@ -44,18 +47,25 @@ class PlannerPorts:
         c = self.stage.coordinator
         self._published = {i: (c.modes[i], c.targets[i]) for i in range(n)}
         self.last: Optional[Decision] = None
+        self.refused = validation.Refusals()
+        """Messages dropped: non-finite values, malformed ids, bad covariances."""
 
     def take(self, topic: str, msg: Any) -> None:
-        """Take a pose, a capture, a track estimate or the event counts."""
-        if topic in self._odom:
-            self._inputs.poses[self._odom[topic]] = cv.state_from_odometry(msg)[1]
-        elif topic in self._captures:
-            self._inputs.captures.append(cv.capture_from_msg(msg, self._captures[topic]))
-        elif topic == names.TRACK_EVENTS:
-            self._inputs.events = cv.events_from_msg(msg)
-        else:
-            self._inputs.tracks.append((cv.track_from_msg(msg),
-                                        topic == names.TRACKS_CONFIRMED))
+        """Take a pose, a capture, a track estimate or the event counts, if usable."""
+        try:
+            if topic in self._odom:
+                pose = validation.odometry(*cv.state_from_odometry(msg))[1]
+                self._inputs.poses[self._odom[topic]] = pose
+            elif topic in self._captures:
+                self._inputs.captures.append(validation.capture(
+                    cv.capture_from_msg(msg, self._captures[topic])))
+            elif topic == names.TRACK_EVENTS:
+                self._inputs.events = validation.events(cv.events_from_msg(msg), msg.data)
+            else:
+                self._inputs.tracks.append((validation.track(cv.track_from_msg(msg)),
+                                            topic == names.TRACKS_CONFIRMED))
+        except ValueError as exc:  # a check, or a malformed id (child_frame_id)
+            self.refused.add(topic, exc)
 
     def initial(self, t: float = 0.0) -> Outbox:
         """Return every pursuer's mode and target before the first decision."""

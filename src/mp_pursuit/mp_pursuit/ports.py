@@ -3,6 +3,10 @@
 Names are relative to the run's namespace (``pursuer_<i>/odom``, ``tracks/confirmed``); the
 node, which lives in ``pursuer_<i>``, resolves them (:func:`resolve`). Besides ``cmd_vel``
 the stage publishes, while it pursues, its planned interception point and path.
+
+What it takes is checked (:mod:`mp_msgs_py.validation`: finite values, well-formed ids,
+semidefinite covariances, a target that is a track id or -1); a message that fails is
+dropped and counted (``refused``).
 """
 
 from typing import Any, Optional
@@ -11,7 +15,7 @@ from geometry_msgs.msg import PointStamped, Twist
 from nav_msgs.msg import Odometry, Path
 from std_msgs.msg import Int32
 
-from mp_msgs_py import conversions as cv, names, qos
+from mp_msgs_py import conversions as cv, names, qos, validation
 from mp_msgs_py.ports import Outbox, Topic
 from mp_msgs_py.scenario import Scenario
 from mp_pursuit.pursuer import Command, PursuitConfig
@@ -44,19 +48,25 @@ class PursuitPorts:
                              Topic(self._path, Path, qos.LATCHED_STATE)]
         self._inputs = PursuitInputs()
         self.last: Optional[Command] = None
+        self.refused = validation.Refusals()
+        """Messages dropped: non-finite values, malformed ids, bad covariances."""
 
     def take(self, topic: str, msg: Any) -> None:
-        """Take odometry (own or another robot's), a plan, a target or a track."""
-        if topic == self.odom_topic:
-            self._inputs.odom = cv.state_from_odometry(msg)
-        elif topic in self._others:
-            self._inputs.others[self._others[topic]] = cv.state_from_odometry(msg)[1]
-        elif topic == self._plan:
-            self._inputs.plan = cv.path_from_msg(msg)
-        elif topic == self._target:
-            self._inputs.target = msg.data
-        else:
-            self._inputs.tracks.append(cv.track_from_msg(msg))
+        """Take odometry (own or another robot's), a plan, a target or a track, if usable."""
+        try:
+            if topic == self.odom_topic:
+                self._inputs.odom = validation.odometry(*cv.state_from_odometry(msg))
+            elif topic in self._others:
+                pose = validation.odometry(*cv.state_from_odometry(msg))[1]
+                self._inputs.others[self._others[topic]] = pose
+            elif topic == self._plan:
+                self._inputs.plan = validation.path(*cv.path_from_msg(msg))
+            elif topic == self._target:
+                self._inputs.target = validation.target_id(msg.data)
+            else:
+                self._inputs.tracks.append(validation.track(cv.track_from_msg(msg)))
+        except ValueError as exc:  # a check, or a malformed id (child_frame_id)
+            self.refused.add(topic, exc)
 
     @property
     def odom_stamp(self) -> Optional[float]:

@@ -1,13 +1,12 @@
 """The sim stage's topics: ``cmd_vel`` in; clock, odometry, sensing, events, truth out."""
 
-import math
 from typing import Any
 
 from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 
-from mp_msgs_py import conversions as cv, names, qos
+from mp_msgs_py import conversions as cv, names, qos, validation
 from mp_msgs_py.ports import Outbox, Topic
 from mp_msgs_py.scenario import Scenario
 from mp_sim.stage import SimConfig, SimInputs, SimOutputs, SimStage
@@ -32,16 +31,23 @@ class SimPorts:
             Topic(names.GROUND_TRUTH_TARGETS, Odometry, qos.SENSOR_STREAM),
             Topic(names.TARGET_EXITS, Odometry, qos.EVENTS)]
         self._inputs = SimInputs()
-        self.rejected = 0
+        self.refused = validation.Refusals()
         """cmd_vel messages refused (non-finite values)."""
         self.last: SimOutputs | None = None
+
+    @property
+    def rejected(self) -> int:
+        """How many cmd_vel messages were refused."""
+        return self.refused.count
 
     def take(self, topic: str, msg: Any) -> None:
         """Take a pursuer's ``cmd_vel``; a non-finite one is refused and counted."""
         i = self._cmd_topics[topic]
         v, w = cv.twist_from_msg(msg)
-        if not (math.isfinite(v) and math.isfinite(w)):
-            self.rejected += 1
+        try:
+            validation.finite('cmd_vel', v, w)
+        except validation.MessageError as exc:
+            self.refused.add(topic, exc)
             return
         self._inputs.commands[i] = (v, w)
 

@@ -164,10 +164,7 @@ class SimNode(Node):
 
     def _on_taken(self, topic: str) -> None:
         if self.ports.rejected != self._rejected_seen:
-            self._rejected_seen = self.ports.rejected
-            self.get_logger().warn(
-                f'{topic}: rejected cmd_vel with non-finite values; {self._rejected_seen} '
-                'rejected so far', throttle_duration_sec=1.0)
+            self._rejected_seen = self.ports.rejected  # refused (connect logs it): no answer
             return
         i = self._cmd_topics[topic]
         if self.master.answered(i) and self._started and not self.done:

@@ -4,18 +4,28 @@ Track layout (no single standard message holds a track): one nav_msgs/Odometry p
 and update, ``child_frame_id`` ``track_<id>`` (see :mod:`mp_msgs_py.conversions`), partial
 tracks (0 < l < k events) on ``tracks/partial``, confirmed ones (l >= k) on
 ``tracks/confirmed``; the event counts l on ``tracks/events`` (rows: track id, l).
+
+A detection is taken only if it can be used (:func:`mp_msgs_py.validation.detection`:
+finite, its covariance positive definite or absent), lies where some sensor could see it
+(the workspace's bounding box grown by the largest sensor radius and 5 sigma), is stamped
+within :data:`WINDOW` of the last step, and is one of the first ``max_detections`` of its
+sensor at its sampling instant; the others are dropped and counted (``refused``).
 """
 
+import math
 from typing import Any, Optional
 
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from std_msgs.msg import Int32MultiArray
 
-from mp_msgs_py import conversions as cv, names, qos
+from mp_msgs_py import conversions as cv, names, qos, validation
 from mp_msgs_py.ports import Outbox, Topic
 from mp_msgs_py.scenario import Scenario
 from mp_tracker.stage import TrackerInputs, TrackerOutputs, TrackerStage, TrackerStageConfig
+
+WINDOW = 10.0
+"""Seconds (sim time) from the last step beyond which a detection's stamp is refused."""
 
 
 class TrackerPorts:
@@ -32,13 +42,49 @@ class TrackerPorts:
                              Topic(names.TRACK_EVENTS, Int32MultiArray, qos.SENSOR_STREAM)]
         self._inputs = TrackerInputs()
         self.last: Optional[TrackerOutputs] = None
+        self.refused = validation.Refusals()
+        """Detections dropped: unusable, out of place or time, or over the rate limit."""
+        xs, ys = zip(*scenario.boundary)
+        margin = max(p.sensor_radius for p in scenario.pursuers) + \
+            5.0 * scenario.sensing.noise_sigma + 1.0
+        self._box = (min(xs) - margin, min(ys) - margin, max(xs) + margin, max(ys) + margin)
+        self._rate = scenario.sensing.rate
+        self._max = config.max_detections
+        self._per_instant: dict[tuple[int, int], int] = {}
+        self._now = 0.0
 
     def take(self, topic: str, msg: Any) -> None:
-        """Take one detection (its sensor is the topic's pursuer)."""
-        self._inputs.detections.append(cv.detection_from_msg(msg, self._sensor_of[topic]))
+        """Take one detection (its sensor is the topic's pursuer), if it can be used."""
+        sensor = self._sensor_of[topic]
+        try:
+            det = validation.detection(cv.detection_from_msg(msg, sensor))
+            x0, y0, x1, y1 = self._box
+            if not (x0 <= det.x <= x1 and y0 <= det.y <= y1):
+                raise validation.MessageError(
+                    f'detection at ({det.x:g}, {det.y:g}): no sensor can see there')
+            if abs(det.stamp - self._now) > WINDOW:
+                raise validation.MessageError(
+                    f'detection stamped {det.stamp:.3f} s, more than {WINDOW:g} s from now '
+                    f'({self._now:.3f} s)')
+            key = (sensor, round(det.stamp * self._rate))
+            seen = self._per_instant.get(key, 0)
+            if seen >= self._max:
+                raise validation.MessageError(
+                    f'more than {self._max} detections at one sampling instant '
+                    f'({det.stamp:.3f} s): rate limit (max_detections)')
+        except ValueError as exc:
+            self.refused.add(topic, exc)
+            return
+        self._per_instant[key] = seen + 1
+        self._inputs.detections.append(det)
 
     def step(self, t: float) -> Outbox:
         """Update the tracks if due at ``t``; return the tracks and counts to publish."""
+        self._now = t
+        oldest = math.floor((t - WINDOW) * self._rate)
+        if self._per_instant and min(k for _, k in self._per_instant) < oldest:
+            self._per_instant = {key: n for key, n in self._per_instant.items()
+                                 if key[1] >= oldest}
         inputs, self._inputs = self._inputs, TrackerInputs()
         out = self.stage.step(t, inputs)
         if out is None:

@@ -39,6 +39,10 @@ class TrackerStageConfig(TrackerConfig):
     update_rate: float = param(10.0, 'Track updates (association, deletion, estimates '
                                'published) per simulated second', unit='Hz', low=0.1,
                                high=1000.0)
+    max_detections: int = param(
+        20, 'Most detections taken from one sensor per sampling instant (its stamp on the '
+        "sensor's 1/sensing.rate grid); more are dropped and counted, so a flood cannot grow "
+        'the tracks without bound', low=1, high=100000)
 
     def __post_init__(self) -> None:
         StageConfig.__post_init__(self)  # 0 is allowed here: it means the scenario's
