@@ -5,7 +5,13 @@ line by line behind the node's name and kept in ``<output>/logs``. The run ends 
 simulator finishes (success) or when any node dies or Ctrl-C arrives; then every other node
 is stopped (SIGINT, then SIGTERM, then SIGKILL, each with a deadline), the recorder last so
 that the bag is closed with everything in it. Exit codes: 0 the run completed, 1 a node
-failed (or ``--time-limit`` passed), 2 bad input, 130 interrupted.
+failed (or ``--time-limit`` passed), 2 bad input, 3 the run completed degraded (the sim
+stepped without every answer: a lockstep timeout, or the recorder fell behind; the sim's
+status file says which steps), 130 interrupted.
+
+The nodes die with the launcher however it ends, also by SIGKILL
+(:func:`mp_msgs_py.nodes.die_with_launcher`: the launcher's pid in their environment), and
+each node's log file is written line by line, so that it holds everything up to the end.
 
 Each node's executable is found as ``ros2 run`` finds it, in the ament index (a colcon or
 ROS install), else it is the node's module run by this Python (a pip install); never by
@@ -15,6 +21,7 @@ ROS install), else it is the node's module run by this Python (a pip install); n
 import argparse
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
+import json
 import os
 from pathlib import Path
 import re
@@ -33,6 +40,12 @@ from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario, Scenario, Scena
 
 RUN_MARKER = '.marco_polo_run'
 """File marking a folder as a launcher's output, so that a new run may replace it."""
+SIM_STATUS = 'sim_status.json'
+"""The sim's status file in the run folder (its ``status_file`` parameter)."""
+DEGRADED = 3
+"""Exit code of a run that completed degraded."""
+LAUNCHER_PID = 'MARCO_POLO_LAUNCHER_PID'
+"""What the nodes find the launcher's pid in (:data:`mp_msgs_py.nodes.LAUNCHER_PID`)."""
 
 
 @dataclass
@@ -51,12 +64,14 @@ class NodeSpec:
 
 def node_specs(scenario: Scenario, scenario_path: str, bag: Optional[Path], lockstep: bool,
                sim_only: bool = False,
-               params: Optional[Mapping[str, Mapping[str, Any]]] = None) -> list[NodeSpec]:
+               params: Optional[Mapping[str, Mapping[str, Any]]] = None,
+               status_file: Optional[Path] = None) -> list[NodeSpec]:
     """Return the processes of a run, in start order (the recorder first, stopped last).
 
     ``params`` are the user's parameters by node (``sim``, ``tracker``, ``planner``,
     ``pursuit`` for every pursuit node), checked by :func:`node_parameters`; every other
-    value is the node's own default, except the lockstep wiring set here.
+    value is the node's own default, except the lockstep wiring set here. ``status_file``:
+    where the sim writes how the run went (:func:`run` reads it).
     """
     params = params or {}
     common = {'scenario': scenario_path}
@@ -80,6 +95,7 @@ def node_specs(scenario: Scenario, scenario_path: str, bag: Optional[Path], lock
     specs.append(NodeSpec('sim', 'sim', package='mp_sim', params={
         **common, 'lockstep': lockstep, 'expected_controllers': n if lockstep else 0,
         'wait_for_stages': lockstep and not sim_only, 'wait_for_subscribers': bag is not None,
+        **({'status_file': str(status_file)} if status_file is not None else {}),
         **params.get('sim', {})}))
     return specs
 
@@ -216,7 +232,8 @@ class Process:
         self.lines: list[str] = []
         self.command = command_line(spec) if command is None else command
         log_dir.mkdir(parents=True, exist_ok=True)
-        self._log = open(log_dir / f'{spec.name}.log', 'w', encoding='utf-8')
+        # Line buffered: a launcher killed outright leaves every line written so far.
+        self._log = open(log_dir / f'{spec.name}.log', 'w', encoding='utf-8', buffering=1)
         # The environment is passed through whole: the ROS wheels' bootstrap hook needs
         # LD_LIBRARY_PATH together with its guard variable.
         self.popen = subprocess.Popen(
@@ -283,14 +300,42 @@ def prepare_output(output: Path) -> None:
     (output / RUN_MARKER).write_text('written by marco_polo\n')
 
 
+def degradation(status_file: Path) -> Optional[str]:
+    """Return what degraded a run by the sim's status file, None if nothing did.
+
+    A lockstep timeout (the sim stepped without a stage's answer, applying the late
+    pursuers' previous commands) or a wait for the recorder that timed out (the bag may
+    miss messages). A missing or unreadable file is itself a degradation.
+    """
+    try:
+        status = json.loads(status_file.read_text())
+    except (OSError, ValueError) as exc:
+        return f'the sim left no readable status ({status_file}: {exc})'
+    parts = []
+    timeouts = status.get('lockstep_timeouts', 0)
+    if timeouts:
+        steps = status.get('timed_out_steps', [])
+        late = sorted({i for _, who in steps for i in who})
+        shown = ', '.join(f'{t:.2f}' for t, _ in steps[:8]) + (', ...' if len(steps) > 8 else '')
+        parts.append(f'{timeouts} lockstep timeouts: the steps after t = {shown} s were taken '
+                     f"without every answer (late: {', '.join(f'pursuer_{i}' for i in late)}; "
+                     'the sim applied their previous commands)')
+    waits = status.get('recorder_wait_timeouts', 0)
+    if waits:
+        parts.append(f'{waits} waits for the recorder timed out (the bag may miss messages)')
+    return '; '.join(parts) or None
+
+
 def run(specs: list[NodeSpec], output: Path, out: IO[str] = sys.stdout,
         env: Optional[dict] = None, time_limit: Optional[float] = None) -> int:
     """Start ``specs``, wait for the sim to finish or a node to fail, stop them all.
 
-    Returns 0 when the sim finished, 1 when a node failed (or ``time_limit`` wall seconds
-    passed), 130 on Ctrl-C.
+    Returns 0 when the sim finished, 3 when it finished but its status file says the run
+    was degraded, 1 when a node failed (or ``time_limit`` wall seconds passed), 130 on
+    Ctrl-C.
     """
     env = dict(os.environ if env is None else env)
+    env[LAUNCHER_PID] = str(os.getpid())
     env.setdefault('PYTHONUNBUFFERED', '1')
     env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
     env.setdefault('ROS_LOG_DIR', str(output / 'ros_log'))
@@ -325,6 +370,11 @@ def run(specs: list[NodeSpec], output: Path, out: IO[str] = sys.stdout,
             ended = [p for p in procs if p.popen.poll() is not None]
             sim = next((p for p in ended if p.spec.name == 'sim'), None)
             if sim is not None and sim.popen.returncode == 0:
+                status_file = sim.spec.params.get('status_file')
+                why = degradation(Path(status_file)) if status_file else None
+                if why is not None:
+                    out.write(f'marco_polo: the run is degraded: {why}\n')
+                    status = DEGRADED
                 break
             failed = [p for p in ended if p.spec.essential]
             if failed:
@@ -414,14 +464,16 @@ def main(argv: Optional[list[str]] = None) -> int:
         print('marco_polo: run completed (exit 0)')
         return 0
     bag = output / 'bag' if args.record else None
-    specs = node_specs(scenario, scenario.source, bag, args.lockstep, args.sim_only, params)
+    specs = node_specs(scenario, scenario.source, bag, args.lockstep, args.sim_only, params,
+                       status_file=output / SIM_STATUS)
     print(f'marco_polo: {scenario.name}: {", ".join(s.name for s in specs)} -> {output}')
     status = run(specs, output, time_limit=args.time_limit)
-    if status == 0 and bag is not None:
+    if status in (0, DEGRADED) and bag is not None:
         from mp_bringup.report import write_report
         report = write_report(scenario, bag, output, args.animation)
         print(report.text)
-    outcome = {0: 'run completed', 130: 'run interrupted'}.get(status, 'run failed')
+    outcome = {0: 'run completed', DEGRADED: 'run degraded',
+               130: 'run interrupted'}.get(status, 'run failed')
     print(f'marco_polo: {outcome} (exit {status})')
     return status
 

@@ -106,6 +106,8 @@ class StepMaster:
         self.timeouts = 0
         self.late: list[int] = []
         """Who had not answered when the last timeout passed."""
+        self.timed_out: list[tuple[float, list[int]]] = []
+        """Every timeout: the step whose answers were missing and who had not answered."""
         self._since = 0.0
         self._noticed = 0.0
         self._t = 0.0
@@ -136,5 +138,6 @@ class StepMaster:
             return False
         self.timeouts += 1
         self.late = sorted(self.awaiting)
+        self.timed_out.append((self._t, self.late))
         self.awaiting.clear()
         return True

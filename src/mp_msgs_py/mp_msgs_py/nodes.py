@@ -3,10 +3,13 @@
 ``run`` is the thin ``main`` of ros2/examples once: init, spin an explicit executor,
 Ctrl-C and external shutdown end it quietly, a user mistake (a bad scenario, an existing
 bag) is one line on stderr and exit code 2, and the node is destroyed and the context
-shut down whatever happened.
+shut down whatever happened. A node started by the launcher dies with it, however the
+launcher ends (:func:`die_with_launcher`).
 """
 
 import ast
+import ctypes
+import os
 import re
 import signal
 import sys
@@ -66,6 +69,7 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
     that a recorder stopped right after the last publisher loses nothing.
     """
     stop = threading.Event()
+    die_with_launcher()
     # rcl logs its own line about arguments it cannot parse; the one line below says it.
     rcl_level = rclpy.logging.get_logger_level('rcl')
     rclpy.logging.set_logger_level('rcl', rclpy.logging.LoggingSeverity.FATAL)
@@ -189,6 +193,62 @@ def ros_args_error(exc: Exception) -> Optional[str]:
     if m is None:
         return None
     return '--ros-args: ' + ' '.join(m[1].split())
+
+
+LAUNCHER_PID = 'MARCO_POLO_LAUNCHER_PID'
+"""Environment variable by which the launcher gives its children its process id."""
+ORPHAN_GRACE = 25.0
+"""Wall seconds an orphaned node has to stop on SIGTERM (a recorder drains, closes its
+bag) before it exits anyway."""
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_launcher(poll: float = 0.2) -> bool:
+    """Make this process stop when the launcher that started it dies, however it dies.
+
+    Only when started by the launcher (:data:`LAUNCHER_PID` is the parent's pid); a node run
+    by hand is left alone. Two mechanisms, either of which suffices: the kernel sends
+    SIGTERM when the parent dies (``prctl(PR_SET_PDEATHSIG)``; a parent already gone when
+    it is set is seen at once), and a watcher thread that sees the parent change (the
+    process reparented) sends SIGTERM itself, then ends the process :data:`ORPHAN_GRACE`
+    seconds later if it has not stopped (SIGTERM caught but the node stuck). SIGTERM stops a
+    node cleanly, a recorder closing its bag. Returns whether the watch was set up.
+    """
+    try:
+        launcher = int(os.environ.get(LAUNCHER_PID, ''))
+    except ValueError:
+        return False
+    if os.getppid() != launcher:
+        if launcher == 0 or not _alive(launcher):
+            os.kill(os.getpid(), signal.SIGTERM)  # the launcher died before we got here
+        return False  # started by someone else (a node's own child): not ours to watch
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    except (OSError, AttributeError):
+        pass  # not Linux: the watcher alone
+    if os.getppid() != launcher:  # it died between the two looks
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    def watch() -> None:
+        while os.getppid() == launcher:
+            time.sleep(poll)
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(ORPHAN_GRACE)
+        os._exit(1)
+
+    threading.Thread(target=watch, name='die_with_launcher', daemon=True).start()
+    return True
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 DRAIN_QUIET = 0.5

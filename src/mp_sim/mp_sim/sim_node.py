@@ -11,6 +11,9 @@ the recorder's progress.
 """
 
 from dataclasses import dataclass
+import json
+import os
+from pathlib import Path
 import sys
 import time
 from typing import Optional
@@ -69,6 +72,10 @@ class SimNodeConfig(StageConfig):
                                unit='Hz', low=0.0, high=100.0, read_only=False)
     exit_at_end: bool = param(True, 'Stop the node when the scenario duration has been '
                               'simulated')
+    status_file: str = param('', 'At the end, write how the run went here (JSON: lockstep '
+                             'timeouts with their steps, recorder waits timed out, cmd_vel '
+                             'refused): what the launcher reports a degraded run by; empty: '
+                             'none')
 
 
 class SimNode(Node):
@@ -317,6 +324,22 @@ class SimNode(Node):
             f'{len(w.exited)} left S, {self.lockstep_timeouts} lockstep timeouts, '
             f'{self.flow_timeouts} waits for the recorder timed out, '
             f'{self._rejected} cmd_vel rejected')
+        if self.cfg.status_file:
+            self._write_status(Path(self.cfg.status_file))
+
+    def _write_status(self, path: Path) -> None:
+        """Write the run's status (atomically: a reader never sees half of it)."""
+        status = {
+            't': self.world.t, 'steps': self.world.steps,
+            'lockstep_timeouts': self.lockstep_timeouts,
+            # Each: the step whose answers were missing, and who had not answered; the sim
+            # then stepped with their previous command.
+            'timed_out_steps': [[t, late] for t, late in self.master.timed_out[:1000]],
+            'recorder_wait_timeouts': self.flow_timeouts,
+            'cmd_vel_refused': self._rejected}
+        tmp = path.with_name(path.name + '.tmp')
+        tmp.write_text(json.dumps(status) + '\n')
+        os.replace(tmp, path)
 
 
 def main(args: Optional[list[str]] = None) -> int:
