@@ -163,7 +163,7 @@ def tables(rows: Sequence[dict], info: dict) -> str:
     for r in rows:
         made[r.get('commit', 'unrecorded')] += 1
     lines.append(
-        f"Measured at commit `{info.get('commit')}` on {info.get('cores')} cores "
+        f"Tables made at commit `{info.get('commit')}` on {info.get('cores')} cores "
         f"({info.get('processor')}, {info.get('platform')}), Python {info.get('python')}: "
         f"{len(rows)} rows of {info.get('jobs')} jobs, {sum(walls) / 60:.1f} min of run time "
         f"(the sum of each job's wall time); the sweep's wall time: "
