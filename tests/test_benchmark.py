@@ -13,9 +13,9 @@ from mp_bringup.benchmark import make_jobs, read_rows, sweep
 from mp_bringup.intervals import bootstrap_ratio, mean_t, wilson
 from mp_bringup.suites import Family, Suite
 
-TINY = Suite('default', Family('tiny', rate=0.15, max_count=2, t_end=10.0, duration=30.0), 2,
+TINY = Suite('default', Family('tiny', rate=0.2, max_count=2, t_end=8.0, duration=20.0), 2,
              'a tiny suite for the tests')
-"""Two 30 s scenarios on the paper's map (named ``default`` so the tables pick it)."""
+"""Two 20 s scenarios on the paper's map (named ``default`` so the tables pick it)."""
 STRATEGIES = ['paper', 'entry-bound']
 
 
@@ -44,7 +44,7 @@ def test_a_sweep_gives_one_row_per_scenario_and_strategy(reference):
     for r in rows:
         assert r['targets'], 'the tiny suite has targets in every scenario'
         for t in r['targets']:
-            assert t['entered'] <= 10.0 and (t['captured'] is None or t['captured'] <= 30.0)
+            assert t['entered'] <= 8.0 and (t['captured'] is None or t['captured'] <= 20.0)
 
 
 def test_an_interrupted_sweep_resumes_with_the_same_rows(reference, tmp_path):
