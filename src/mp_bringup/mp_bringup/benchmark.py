@@ -262,7 +262,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     parser.add_argument('--report-only', action='store_true',
                         help='run nothing: tabulate (and with --readme write) the rows of '
-                        'these jobs already in the results file (a sweep running or stopped)')
+                        'these jobs already in the results file (a sweep running or stopped; '
+                        'rows of an earlier definition of their job too, counted as such)')
     args = parser.parse_args(argv)
     suites = ['default'] if args.quick else _names(args.suites, SUITES, 'suite')
     strategies = _names(args.strategies, STRATEGIES, 'strategy')
@@ -277,10 +278,13 @@ def main(argv: Optional[list[str]] = None) -> int:
     jobs = make_jobs([SUITES[s] for s in suites], strategies, scenarios, placements)
     client = executor = None
     if args.report_only:
+        # Every row of these jobs, also one made for an earlier definition of its job (a
+        # strategy's parameters since changed): counted in the header, not hidden.
         done = read_rows(args.results)
-        rows = [done[j.key] for j in jobs if done.get(j.key, {}).get('spec') == j.spec]
+        rows = [done[j.key] for j in jobs if j.key in done]
         info = {**machine(), 'elapsed': 0.0, 'jobs': len(jobs), 'workers': 0,
-                'sweeps': read_sweeps(sweep_log(args.results))}
+                'sweeps': read_sweeps(sweep_log(args.results)),
+                'stale': sum(done[j.key].get('spec') != j.spec for j in jobs if j.key in done)}
         return _report(report, rows, info, args)
     # A stop request (kill, a batch system's time limit) ends the sweep as Ctrl-C does:
     # the rows done are kept and its time is noted. (A background job may ignore SIGINT.)

@@ -172,7 +172,8 @@ def tables(rows: Sequence[dict], info: dict) -> str:
            f"their starts; workers: {', '.join(sorted({str(s['workers']) for s in sweeps}))})"
            if sweeps else 'not logged') + '. Rows by the commit that made them: '
         + ', '.join(f'`{c}` {n}' for c, n in sorted(made.items(), key=lambda kv: -kv[1]))
-        + '.')
+        + '.' + (f" {info['stale']} of the rows were made for an earlier definition of their "
+                 "job (a strategy's parameters since changed)." if info.get('stale') else ''))
     if suites:
         lines += _detail_table(s, suites[0], strategies)
     if len(suites) > 1:
