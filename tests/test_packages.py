@@ -18,7 +18,7 @@ import pytest
 PACKAGES = ['mp_msgs_py', 'mp_sim', 'mp_tracker', 'mp_planner', 'mp_pursuit', 'mp_bringup']
 # Console scripts that print usage with --help (the nodes start instead; see node tests).
 CLI_TOOLS = {'mp_msgs_py': ['check_scenario'],
-             'mp_bringup': ['marco_polo', 'bag_summary', 'mission_benchmark']}
+             'mp_bringup': ['marco_polo', 'bag_summary', 'bag_reindex', 'mission_benchmark']}
 NODES = {'mp_sim': ['sim'], 'mp_bringup': ['recorder']}
 
 

@@ -37,9 +37,9 @@ PEAK_LIMIT = 100e6
 """Bytes of Python allocations one check may make at most."""
 MESSAGE_LIMIT = 400
 """Characters of the one error line at most (``error: `` and the loader's 300)."""
-OPTIONAL = {('workspace', 'obstacles'), ('targets', 'scripted')}
+OPTIONAL = {('workspace', 'obstacles'), ('targets', 'scripted'), ('strategy',)}
 """Keys of paper.yaml that may go (the README: everything else is required)."""
-KNOWN_KEYS = {'name', 'workspace', 'boundary', 'obstacles', 'pursuers', 'pose',
+KNOWN_KEYS = {'name', 'strategy', 'workspace', 'boundary', 'obstacles', 'pursuers', 'pose',
               'platform_side', 'sensor_radius', 'v_max', 'w_max', 'targets', 'v_min',
               'scripted', 'random', 't_enter', 'entry', 'heading', 'speed', 'rate',
               'max_count', 'seed', 't_start', 't_end', 'sensing', 'noise_sigma', 'p_detect',
@@ -95,9 +95,10 @@ NOT_NUMBERS = st.one_of(st.none(), st.booleans(), st.text(max_size=30),
 BAD_NAMES = st.one_of(
     st.text(min_size=65, max_size=300, alphabet='abc'),  # too long
     st.builds(lambda a, c, b: a + c + b, st.text(max_size=10), st.sampled_from(
-        ['\x00', '\x07', '\n', '\r', '\x1b', '/', ' ', '..', '\u2028', '\x7f', 'é', '\t']),
+        ['\x00', '\x07', '\n', '\r', '\x1b', '/', ' ', '\u2028', '\x7f', 'é', '\t']),
         st.text(max_size=10)),
-    st.just(''), st.just('../../escaped_by_name'))
+    st.text(max_size=10).map(lambda t: '.' + t), st.text(max_size=10).map(lambda t: '-' + t),
+    st.just(''), st.just('..'), st.just('../../escaped_by_name'))
 SLOT = '__SLOT__'
 
 

@@ -27,6 +27,7 @@ setup(
             'marco_polo = mp_bringup.launcher:main',
             'recorder = mp_bringup.recorder_node:main',
             'bag_summary = mp_bringup.bag_summary:main',
+            'bag_reindex = mp_bringup.bag_reindex:main',
             'mission_benchmark = mp_bringup.benchmark:main',
         ],
     },

@@ -2,11 +2,22 @@
 
 Bags are MCAP (Jazzy's default) or SQLite3, with each topic's message definition and RIHS01
 type hash, so ``ros2 bag info``/``play``, Foxglove and other readers open them.
+
+Crash safety (MCAP): a chunk of messages goes to the file (and the kernel) as soon as it is
+:data:`CHUNK_SECONDS` old (or 1 MiB large), whether or not more messages come
+(:meth:`BagWriter.flush`, which the recorder calls on a timer), so a writer killed outright
+leaves a file whose complete chunks hold everything but its last second; only the summary,
+the footer and ``metadata.yaml`` are missing. :func:`repair_bag` (``bag_reindex``, as
+``ros2 bag reindex``) rebuilds them: it scans the chunks up to the first incomplete record,
+and writes the messages found into a complete bag of the same name.
 """
 
 from dataclasses import dataclass
 from io import BytesIO
 from pathlib import Path
+import shutil
+import tempfile
+import time
 from typing import Iterator, Optional, Sequence
 
 from rosbags.highlevel import AnyReader
@@ -20,12 +31,22 @@ from rosbags.interfaces import (
     QosTime,
 )
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.rosbag2.storage_mcap import Channel, McapWriter, write_channel, write_string
+from rosbags.rosbag2.storage_mcap import (
+    Channel,
+    decompress,
+    get_qos,
+    McapWriter,
+    write_channel,
+    write_string,
+)
 from rosbags.typesys import get_typestore, Stores
 
 _STORAGE = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 INFINITE_NS = 2**63 - 1
 """rmw's infinite duration (deadline, lifespan, lease), in nanoseconds."""
+CHUNK_SECONDS = 0.5
+"""Wall seconds after which the chunk being written goes to the file (crash safety)."""
+MCAP_MAGIC = b'\x89MCAP0\r\n'
 
 
 def _qos_time(ns: Optional[int]) -> QosTime:
@@ -58,6 +79,27 @@ class _McapStorage(McapWriter):
     ``topic_type_hash`` (RIHS01); rosbags writes only the first. Built on rosbags 0.11.9's
     MCAP record writers (requirements.txt pins it).
     """
+
+    def __init__(self, path: Path, compression) -> None:
+        super().__init__(path, compression)
+        self.chunk_opened: Optional[float] = None
+        """When (monotonic) the pending chunk got its first message; None: it has none."""
+
+    def write(self, connection: Connection, timestamp: int, data) -> None:
+        super().write(connection, timestamp, data)  # closes the chunk at 1 MiB
+        if self.chunk.msgs and self.chunk_opened is None:
+            self.chunk_opened = time.monotonic()
+        self.flush(CHUNK_SECONDS)
+
+    def flush(self, max_age: float = 0.0) -> None:
+        """Write out the pending chunk if it has messages at least ``max_age`` seconds old."""
+        if self.chunk_opened is not None and time.monotonic() - self.chunk_opened >= max_age:
+            self.close_chunk()
+
+    def close_chunk(self) -> None:
+        super().close_chunk()
+        self.bio.flush()  # to the kernel: a process killed now loses none of it
+        self.chunk_opened = None
 
     def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
         metadata = BytesIO()
@@ -123,6 +165,12 @@ class BagWriter:
         self._writer.write(self._connections[topic], stamp_ns, data)
         self.counts[topic] += 1
 
+    def flush(self, max_age: float = CHUNK_SECONDS) -> None:
+        """Write out the chunk being filled once it is ``max_age`` wall seconds old (MCAP)."""
+        storage = self._writer.storage
+        if not self.closed and isinstance(storage, _McapStorage):
+            storage.flush(max_age)
+
     def close(self) -> None:
         """Finish the bag (footer, metadata.yaml); safe to call twice."""
         if not self.closed:
@@ -156,3 +204,162 @@ def messages(path: Path, topics: Optional[list[str]] = None) -> Iterator[tuple[s
         conns = [c for c in reader.connections if topics is None or c.topic in topics]
         for conn, stamp, raw in reader.messages(connections=conns):
             yield conn.topic, stamp, reader.deserialize(raw, conn.msgtype)
+
+
+@dataclass(frozen=True)
+class RepairReport:
+    """What :func:`repair_bag` did."""
+
+    path: Path
+    repaired: bool
+    """False: the bag was complete already (nothing was written)."""
+    messages: int
+    topics: int
+    end_ns: int
+    """Receive time of the last message recovered (0: none)."""
+    dropped_bytes: int
+    """Bytes at the end of the damaged file that held no complete record."""
+    kept: Optional[Path] = None
+    """Where the damaged file was kept."""
+
+    def text(self) -> str:
+        """Return the report as one line."""
+        if not self.repaired:
+            return f'{self.path}: complete, nothing to repair'
+        return (f'{self.path}: repaired: {self.messages} messages on {self.topics} topics, up '
+                f'to {self.end_ns * 1e-9:.3f} s; {self.dropped_bytes} bytes at the end held no '
+                f'complete record (the damaged file is kept as {self.kept.name})')
+
+
+def is_complete(bag: Path) -> bool:
+    """Return whether a bag folder has its metadata.yaml and every MCAP file its footer."""
+    files = list(Path(bag).glob('*.mcap'))
+    return (Path(bag) / 'metadata.yaml').is_file() and all(map(_has_footer, files))
+
+
+def _has_footer(path: Path) -> bool:
+    with open(path, 'rb') as f:
+        f.seek(0, 2)
+        if f.tell() < 8 + 37:
+            return False
+        f.seek(-37, 2)
+        tail = f.read()
+    return tail[-8:] == MCAP_MAGIC and tail[:9] == b'\x02\x14' + b'\x00' * 7
+
+
+class _TruncatedError(Exception):
+    """The file ends inside a record."""
+
+
+def _records(data: memoryview, start: int, end: int) -> Iterator[tuple[int, memoryview, int]]:
+    """Yield ``(opcode, body, end offset)`` of the records in ``data[start:end]``."""
+    at = start
+    while at < end:
+        if at + 9 > end:
+            raise _TruncatedError(at)
+        op = data[at]
+        size = int.from_bytes(data[at + 1:at + 9], 'little')
+        if at + 9 + size > end:
+            raise _TruncatedError(at)
+        yield op, data[at + 9:at + 9 + size], at + 9 + size
+        at += 9 + size
+
+
+def _string(body: memoryview, at: int) -> tuple[str, int]:
+    n = int.from_bytes(body[at:at + 4], 'little')
+    return bytes(body[at + 4:at + 4 + n]).decode(), at + 4 + n
+
+
+def _metadata_map(raw: bytes) -> dict[str, str]:
+    out, at = {}, 0
+    body = memoryview(raw)
+    while at < len(raw):
+        key, at = _string(body, at)
+        out[key], at = _string(body, at)
+    return out
+
+
+def repair_bag(bag: Path, force: bool = False) -> RepairReport:
+    """Rebuild a bag whose writer was killed: MCAP summary, footer and metadata.yaml.
+
+    The MCAP file is read record by record (the chunks, their schemas, channels and
+    messages) up to the first record that is not complete; every message found is written,
+    with its topic's type, offered QoS and type hash, into a new complete bag that takes the
+    damaged one's place (the damaged file is kept beside it as ``<name>.mcap.damaged``).
+    A complete bag is left alone unless ``force``.
+
+    Raises:
+        ValueError: when ``bag`` is not a folder holding one MCAP file.
+
+    """
+    bag = Path(bag)
+    files = sorted(bag.glob('*.mcap'))
+    if not bag.is_dir() or len(files) != 1:
+        raise ValueError(f'{bag}: not a bag folder with one MCAP file (found '
+                         f'{len(files)}; only MCAP bags can be reindexed)')
+    source = files[0]
+    if not force and is_complete(bag):
+        return RepairReport(bag, False, 0, 0, 0, 0)
+    data = memoryview(source.read_bytes())
+    if bytes(data[:8]) != MCAP_MAGIC:
+        raise ValueError(f'{source}: not an MCAP file (no magic)')
+    tmp_root = Path(tempfile.mkdtemp(prefix='.reindex-', dir=bag.parent))
+    try:
+        writer = BagWriter(tmp_root / bag.name)
+        schemas: dict[int, str] = {}
+        topics: dict[int, str] = {}
+        count, end_ns, good = 0, 0, 8
+
+        def take(op: int, body: memoryview) -> None:
+            nonlocal count, end_ns
+            if op == 0x03:  # schema: id, name, ...
+                schemas[int.from_bytes(body[:2], 'little')] = _string(body, 2)[0]
+            elif op == 0x04:  # channel: id, schema id, topic, encoding, metadata
+                cid, sid = int.from_bytes(body[:2], 'little'), int.from_bytes(body[2:4], 'little')
+                topic, at = _string(body, 4)
+                _, at = _string(body, at)
+                n = int.from_bytes(body[at:at + 4], 'little')
+                raw = bytes(body[at + 4:at + 4 + n])
+                meta = _metadata_map(raw)
+                if topic not in writer.counts:
+                    writer.add_topic(topic, schemas[sid], get_qos(raw),
+                                     type_hash=meta.get('topic_type_hash') or None)
+                topics[cid] = topic
+            elif op == 0x05:  # message: channel, sequence, log time, publish time, data
+                cid = int.from_bytes(body[:2], 'little')
+                log_time = int.from_bytes(body[6:14], 'little')
+                writer.write(topics[cid], log_time, bytes(body[22:]))
+                count += 1
+                end_ns = max(end_ns, log_time)
+
+        try:
+            for op, body, end in _records(data, 8, len(data)):
+                if op == 0x0F:  # data end: the summary follows
+                    good = end
+                    break
+                if op == 0x06:  # chunk: start, end, size, crc, compression, records
+                    size = int.from_bytes(body[16:24], 'little')
+                    crc = int.from_bytes(body[24:28], 'little')
+                    compression, at = _string(body, 28)
+                    n = int.from_bytes(body[at:at + 8], 'little')
+                    try:
+                        inner = memoryview(decompress(bytes(body[at + 8:at + 8 + n]),
+                                                      compression, size, crc))
+                    except Exception as exc:  # a damaged chunk: nothing after it is trusted
+                        raise _TruncatedError(exc) from None
+                    for iop, ibody, _ in _records(inner, 0, len(inner)):
+                        take(iop, ibody)
+                else:
+                    take(op, body)
+                good = end
+        except _TruncatedError:
+            pass
+        writer.close()
+        kept = source.with_name(source.name + '.damaged')
+        source.replace(kept)
+        (bag / 'metadata.yaml').unlink(missing_ok=True)
+        for item in (tmp_root / bag.name).iterdir():
+            item.replace(bag / item.name)
+        return RepairReport(bag, True, count, len(writer.counts), end_ns, len(data) - good, kept)
+    finally:
+        shutil.rmtree(tmp_root, ignore_errors=True)

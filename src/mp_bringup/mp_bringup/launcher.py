@@ -12,6 +12,8 @@ status file says which steps), 130 interrupted.
 The nodes die with the launcher however it ends, also by SIGKILL
 (:func:`mp_msgs_py.nodes.die_with_launcher`: the launcher's pid in their environment), and
 each node's log file is written line by line, so that it holds everything up to the end.
+A bag that its recorder left incomplete (killed, crashed) is repaired at the end of the run
+(:func:`mp_bringup.bag.repair_bag`, as ``bag_reindex`` does).
 
 Each node's executable is found as ``ros2 run`` finds it, in the ament index (a colcon or
 ROS install), else it is the node's module run by this Python (a pip install); never by
@@ -395,7 +397,24 @@ def run(specs: list[NodeSpec], output: Path, out: IO[str] = sys.stdout,
             p.stop(deadline=20.0 if p.spec.name == 'recorder' else 5.0)
         signal.signal(signal.SIGINT, previous)
         signal.signal(signal.SIGTERM, previous_term)
+        for p in procs:
+            if p.spec.name == 'recorder' and 'output' in p.spec.params:
+                repair_if_needed(Path(p.spec.params['output']), p.popen.returncode, out)
     return status
+
+
+def repair_if_needed(bag: Path, code: Optional[int], out: IO[str]) -> None:
+    """Repair the bag of a recorder that did not close it (killed, crashed)."""
+    from mp_bringup.bag import is_complete, repair_bag
+    if not bag.exists() or is_complete(bag):
+        return
+    how = f'signal {-code}' if code is not None and code < 0 else f'exit code {code}'
+    out.write(f'marco_polo: the recorder ended with {how} and left the bag incomplete: '
+              'repairing it (bag_reindex)\n')
+    try:
+        out.write(f'marco_polo: {repair_bag(bag).text()}\n')
+    except (ValueError, OSError) as exc:
+        out.write(f'marco_polo: the bag cannot be repaired: {exc}\n')
 
 
 def build_parser() -> argparse.ArgumentParser:

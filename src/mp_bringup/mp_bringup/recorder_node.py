@@ -2,7 +2,9 @@
 
 Topics are discovered as they appear; each is subscribed raw (CDR bytes, no decode) with a
 QoS that matches its publishers (reliable and transient-local only if all of them are, so
-latched messages are caught). Ctrl-C or SIGTERM closes the bag properly.
+latched messages are caught). Ctrl-C or SIGTERM closes the bag properly; killed outright
+(SIGKILL), it leaves a bag that ``bag_reindex`` repairs with everything but its last second
+(the chunk being written goes to the file every :data:`mp_bringup.bag.CHUNK_SECONDS`).
 
 As ``ros2 bag record`` does, the bag keeps for each topic the offered QoS of every publisher
 found when it was subscribed, and the RIHS01 type hash they report (a topic published with
@@ -35,7 +37,7 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rosbags.interfaces import Qos
 from std_msgs.msg import Header
 
-from mp_bringup.bag import BagWriter, offered_qos
+from mp_bringup.bag import BagWriter, CHUNK_SECONDS, offered_qos
 from mp_msgs_py import names, qos
 from mp_msgs_py.nodes import float_range, run
 
@@ -130,6 +132,9 @@ class RecorderNode(Node):
         self._timer = self.create_timer(self.get_parameter('discovery_period').value,
                                         self._on_discover,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # Crash safety: what has come in goes to the file within CHUNK_SECONDS and a half.
+        self._flush_timer = self.create_timer(CHUNK_SECONDS / 2, self.bag.flush,
+                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'recording to {self.bag.path}')
         self._on_discover()
 

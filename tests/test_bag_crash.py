@@ -1,0 +1,208 @@
+"""Crash-safe bags: a recorder killed outright (SIGKILL) at a random moment, then repaired.
+
+The recorder's chunks go to the file every 0.5 s, so a bag cut by SIGKILL lacks only its
+summary, footer and metadata.yaml (and its last moments); ``bag_reindex`` rebuilds them. Each
+repaired bag must be readable by rosbags and, independently, by the mcap package's reader,
+and hold every message published up to one second before the kill. Also: cutting a bag file
+at any byte, and the launcher repairing the bag of a recorder that died.
+"""
+
+import collections
+import os
+from pathlib import Path
+import random
+import re
+import signal
+import subprocess
+import threading
+import time
+
+from builtin_interfaces.msg import Time
+from conftest import BIN, spin_until, subprocess_env
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+import pytest
+from rclpy.serialization import serialize_message
+from std_msgs.msg import Header
+import yaml
+
+from mp_bringup.bag import BagWriter, is_complete, messages, repair_bag, summarize
+from mp_msgs_py.scenario import scenario_path
+
+KILLS = 12
+MARGIN = 1.0
+"""Seconds before the kill from which on messages may be lost."""
+
+
+def mcap_messages(bag: Path) -> list[tuple[str, object]]:
+    """Return ``(topic, decoded message)`` of a bag's MCAP file, read by the mcap package."""
+    out = []
+    for path in bag.glob('*.mcap'):
+        with open(path, 'rb') as f:  # a seeking reader: it needs the summary and footer
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            for _, channel, _, decoded in reader.iter_decoded_messages():
+                out.append((channel.topic, decoded))
+    return out
+
+
+def stamp(msg: Header) -> float:
+    return msg.stamp.sec + msg.stamp.nanosec * 1e-9
+
+
+def test_a_bag_file_cut_at_any_byte_is_repaired_to_its_complete_chunks(tmp_path):
+    bag = tmp_path / 'bag'
+    writer = BagWriter(bag)
+    writer.add_topic('/seq', 'std_msgs/msg/Header')
+    ends = []  # file size after each chunk, and the messages it holds
+    for i in range(600):
+        writer.write('/seq', i * 10**6, serialize_message(Header(frame_id=str(i))))
+        if i % 100 == 99:
+            writer.flush(0.0)
+            ends.append(((bag / 'bag.mcap').stat().st_size, i + 1))
+    data = (bag / 'bag.mcap').read_bytes()  # never closed: as a SIGKILL leaves it
+    rng = random.Random(5)
+    for n, cut in enumerate([len(data), *rng.sample(range(len(data)), 12)]):
+        folder = tmp_path / f'cut_{n}'
+        folder.mkdir()
+        (folder / f'cut_{n}.mcap').write_bytes(data[:cut])
+        report = repair_bag(folder)
+        # Independent expectation: the messages of the chunks that fit before the cut (a
+        # chunk is complete without the message index record written after it: opcode,
+        # length, channel id, length of the entries, 100 entries of 16 bytes).
+        expected = max([m for size, m in ends if size - (9 + 2 + 4 + 16 * 100) <= cut] + [0])
+        assert report.repaired and report.messages == expected, (cut, report)
+        assert is_complete(folder)
+        got = [m.frame_id for _, _, m in messages(folder)]
+        assert got == [str(i) for i in range(expected)]
+        assert [m.frame_id for _, m in mcap_messages(folder)] == got
+    assert repair_bag(tmp_path / 'cut_0').repaired is False  # complete now: left alone
+
+
+class Publisher:
+    """Publishes std_msgs/Header at 200 Hz (stamp: the wall time, frame_id: a count)."""
+
+    def __init__(self, ctx, topic: str = '/crash/seq'):
+        from rclpy.node import Node
+        self.node = Node('crash_publisher', context=ctx)
+        self.pub = self.node.create_publisher(Header, topic, 100)
+        self.sent: list[tuple[int, float]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def _run(self) -> None:
+        n = 0
+        while not self._stop.is_set():
+            now = time.time()
+            sec = int(now)
+            self.pub.publish(Header(frame_id=str(n), stamp=Time(sec=sec, nanosec=int(
+                (now - sec) * 1e9))))
+            self.sent.append((n, now))
+            n += 1
+            time.sleep(0.005)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
+        self.node.destroy_node()
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_recorder_killed_at_random_moments_leaves_bags_that_repair(ros_context, tmp_path):
+    """KILLS recorders record one publisher at once; each is killed at its own moment."""
+    from rclpy.executors import SingleThreadedExecutor
+    rng = random.Random(14)
+    env = subprocess_env(int(os.environ['ROS_DOMAIN_ID']), tmp_path)
+    topic = '/crash/seq'
+    publisher = Publisher(ros_context, topic)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(publisher.node)
+    bags = [tmp_path / f'bag_{k}' for k in range(KILLS)]
+    recorders = [subprocess.Popen([str(BIN / 'recorder'), '--ros-args', '-p',
+                                   f'output:={bag}'], env=env, stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.STDOUT) for bag in bags]
+    publisher.start()
+    kills = {}
+    try:
+        assert spin_until(executor, lambda: publisher.pub.get_subscription_count() == KILLS,
+                          60.0), 'the recorders never all subscribed'
+        start = time.monotonic()
+        for k, at in sorted(enumerate(rng.uniform(0.3, 4.0) for _ in bags),
+                            key=lambda item: item[1]):
+            time.sleep(max(0.0, start + at - time.monotonic()))
+            kills[k] = time.time()
+            recorders[k].send_signal(signal.SIGKILL)
+        for rec in recorders:
+            rec.wait(timeout=10)
+    finally:
+        for rec in recorders:
+            rec.kill()
+        executor.remove_node(publisher.node)
+        publisher.stop()
+    lost = []
+    for k, bag in enumerate(bags):
+        t_kill = kills[k]
+        assert not (bag / 'metadata.yaml').exists()  # killed: nothing closed the bag
+        report = repair_bag(bag)
+        assert report.repaired and is_complete(bag)
+        by_rosbags = [(t, m) for t, _, m in messages(bag)]
+        by_mcap = mcap_messages(bag)
+        assert collections.Counter(t for t, _ in by_rosbags) == \
+            collections.Counter(t for t, _ in by_mcap)
+        seqs = [int(m.frame_id) for t, m in by_rosbags if t == topic]
+        assert seqs == [int(m.frame_id) for t, m in by_mcap if t == topic]
+        assert seqs, f'kill {k}: nothing recovered'
+        # Every message from the first recorded one on, published up to MARGIN before the
+        # kill, is there, in order and without a gap.
+        want = [n for n, at in publisher.sent if seqs[0] <= n and at <= t_kill - MARGIN]
+        assert seqs[:len(want)] == want, f'kill {k}: missing messages'
+        newest = max(stamp(m) for t, m in by_rosbags if t == topic)
+        lost.append(t_kill - newest)
+        # The metadata rebuilt as a recording's: the topic's type, QoS and type hash.
+        info = yaml.safe_load((bag / 'metadata.yaml').read_text())[
+            'rosbag2_bagfile_information']
+        meta = next(t['topic_metadata'] for t in info['topics_with_message_count']
+                    if t['topic_metadata']['name'] == topic)
+        assert meta['type'] == 'std_msgs/msg/Header'
+        assert meta['type_description_hash'].startswith('RIHS01_')
+        assert meta['offered_qos_profiles'][0]['reliability'] == 'reliable'
+    print(f'{KILLS} kills: lost the last {min(lost):.2f} to {max(lost):.2f} s before the kill')
+    assert max(lost) <= MARGIN
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_the_launcher_repairs_the_bag_of_a_recorder_that_died(tmp_path, ros_domain):
+    tree = yaml.safe_load(scenario_path('paper').read_text())
+    tree['simulation']['duration'] = 60.0
+    scenario = tmp_path / 'short.yaml'
+    scenario.write_text(yaml.safe_dump(tree))
+    out = tmp_path / 'out'
+    stdout = tmp_path / 'launcher.txt'
+    with open(stdout, 'w') as f:
+        proc = subprocess.Popen([str(BIN / 'marco_polo'), '--output', str(out), '--sim-only',
+                                 '--real-time-factor', '4', '--scenario', str(scenario),
+                                 '--time-limit', '120'], stdout=f, stderr=subprocess.STDOUT,
+                                env=subprocess_env(ros_domain, tmp_path))
+    try:
+        deadline = time.monotonic() + 60
+        log = out / 'logs' / 'sim.log'
+        while time.monotonic() < deadline and not (log.exists() and
+                                                   'target_1 entered S' in log.read_text()):
+            time.sleep(0.1)  # t = 15 s simulated
+        pid = int(re.search(r'started recorder \(pid (\d+)\)', stdout.read_text())[1])
+        os.kill(pid, signal.SIGKILL)
+        assert proc.wait(timeout=60) == 1
+    finally:
+        proc.kill()
+    text = stdout.read_text()
+    assert "node 'recorder' stopped with signal 9" in text
+    assert 'the recorder ended with signal 9 and left the bag incomplete' in text
+    assert re.search(r'bag: repaired: \d+ messages', text), text[-2000:]
+    topics = {t.topic: t.count for t in summarize(out / 'bag')[0]}
+    # Killed at t = 15 s or a little later; 4 simulated seconds a wall second.
+    assert topics['/clock'] > (15 - 4) / 0.05
+    assert sum(1 for t, _ in mcap_messages(out / 'bag') if t == '/clock') == topics['/clock']
