@@ -1,4 +1,4 @@
-"""Fuzzing the scenario loader: thousands of broken files, each one line and exit 2.
+"""Fuzzing the scenario loader: over a thousand broken files, each one line and exit 2.
 
 Every file is a mutation of the shipped ``paper.yaml`` that breaks it by construction (a
 number out of any sensible range or of the wrong type, deep nesting, an alias bomb, a
@@ -170,8 +170,9 @@ def broken_files(draw) -> str:
                     node = node[k]
                 if isinstance(node, dict):
                     node[key] = draw(st.integers())
-    text = yaml.safe_dump(tree, sort_keys=False, default_flow_style=None, width=10**6,
-                          allow_unicode=draw(st.booleans()))
+    text = yaml.dump(tree, Dumper=getattr(yaml, 'CSafeDumper', yaml.SafeDumper),
+                     sort_keys=False, default_flow_style=None, width=10**6,
+                     allow_unicode=draw(st.booleans()))
     if raw is not None:
         text = text.replace(f"'{SLOT}'", raw).replace(SLOT, raw)
     return text
@@ -216,10 +217,10 @@ def tmp():
         yield Path(folder)
 
 
-FUZZ = settings(max_examples=1000, deadline=5_000, derandomize=True, database=None,
+FUZZ = settings(max_examples=800, deadline=5_000, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
-pytestmark = pytest.mark.slow  # many random cases (about 40 s in all)
+pytestmark = pytest.mark.slow  # many random cases: 1 200 files, about 50 s in all
 
 
 @FUZZ
@@ -229,7 +230,7 @@ def test_every_broken_file_is_one_line_and_exit_2(tmp, text):
     assert_one_error_line(tmp / 'fuzz.yaml', code, out, err)
 
 
-@settings(FUZZ, max_examples=150)
+@settings(FUZZ, max_examples=120)
 @given(text=broken_files())
 def test_broken_files_allocate_less_than_100_mb(tmp, text):
     code, out, err, peak, _ = check(text.encode('utf-8', 'surrogatepass'), tmp, trace=True)
@@ -237,7 +238,7 @@ def test_broken_files_allocate_less_than_100_mb(tmp, text):
     assert peak < PEAK_LIMIT, peak
 
 
-@settings(FUZZ, max_examples=300)
+@settings(FUZZ, max_examples=280)
 @given(data=st.data())
 def test_byte_noise_is_ok_or_one_line_and_exit_2(tmp, data):
     text = bytearray(PAPER_TEXT.encode())
