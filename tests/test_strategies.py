@@ -27,12 +27,18 @@ def _coordinator(strategy: str) -> Coordinator:
     return c
 
 
-def test_the_defaults_are_the_papers_method():
-    defaults = {name: d for cls in (PlannerConfig, PursuitConfig, SimConfig)
+def test_the_baselines_change_only_their_own_parameters():
+    """Capture and the interception law stay the defaults; each strategy names its planner."""
+    defaults = {name: d for cls in (PursuitConfig, SimConfig)
                 for name, d, _, _ in params_of(cls)}
-    assert (defaults['strategy'], defaults['law'], defaults['captures']) == (
-        'paper', 'intercept', True)
-    assert STRATEGIES['paper'].overrides == {}  # the paper's method is every default
+    assert (defaults['law'], defaults['captures']) == ('intercept', True)
+    assert STRATEGIES['paper'].overrides['planner']['strategy'] == 'paper'
+    for name in ('static', 'static-random', 'greedy'):
+        s = STRATEGIES[name]
+        assert s.overrides['planner']['strategy'] in PlannerConfig.__dataclass_fields__[
+            'strategy'].metadata['param'].choices
+    assert STRATEGIES['static'].overrides['sim'] == {'captures': False}
+    assert STRATEGIES['greedy'].overrides['pursuit'] == {'law': 'pure_pursuit'}
 
 
 def test_nearest_pursuer_is_the_brute_force_nearest():
