@@ -16,7 +16,6 @@ import io
 import json
 import os
 from pathlib import Path
-import resource
 import subprocess
 import tempfile
 import time
@@ -293,9 +292,24 @@ def test_the_worst_files_through_the_executable(tmp_path):
         path = tmp_path / f'{name}.yaml'
         path.write_bytes(data)
         t0 = time.monotonic()
-        proc = subprocess.run([str(BIN / 'check_scenario'), str(path)], capture_output=True,
-                              text=True, timeout=60, env={**os.environ, 'PYTHONUTF8': '1'})
+        with open(tmp_path / 'out', 'w+') as out, open(tmp_path / 'err', 'w+') as err:
+            proc = subprocess.Popen([str(BIN / 'check_scenario'), str(path)], stdout=out,
+                                    stderr=err, env={**os.environ, 'PYTHONUTF8': '1'})
+            # Reaped with wait4 for this child's own peak resident memory (RUSAGE_CHILDREN
+            # would be the largest of every child the test process ever had).
+            while True:
+                pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+                if pid:
+                    break
+                if time.monotonic() - t0 > 60:
+                    proc.kill()
+                    pid, status, usage = os.wait4(proc.pid, 0)
+                    break
+                time.sleep(0.02)
+            proc.returncode = os.waitstatus_to_exitcode(status)
+            out.seek(0)
+            err.seek(0)
+            stdout, stderr = out.read(), err.read()
         assert time.monotonic() - t0 < 30, name
-        assert_one_error_line(path, proc.returncode, proc.stdout, proc.stderr)
-    # Resident memory of the largest child so far (kilobytes on Linux).
-    assert resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss < 400_000
+        assert_one_error_line(path, proc.returncode, stdout, stderr)
+        assert usage.ru_maxrss < 400_000, (name, usage.ru_maxrss)  # kilobytes on Linux
