@@ -16,7 +16,9 @@ import io
 import json
 import os
 from pathlib import Path
+import resource
 import subprocess
+import sys
 import tempfile
 import time
 import tracemalloc
@@ -287,29 +289,31 @@ def test_the_worst_files_in_process(tmp, name):
     assert seconds < 20.0  # under tracemalloc; about 1 s without
 
 
+CHILD_DATA_LIMIT = 400 * 2 ** 20
+"""Bytes of data (heap and private mappings) the real executable may allocate on a bad file."""
+
+
+def _limit_data() -> None:
+    # A limit, not a measurement: a child's ru_maxrss also holds what the forking process
+    # (this test run, gigabytes after the closed-loop tests) had mapped before exec.
+    resource.setrlimit(resource.RLIMIT_DATA, (CHILD_DATA_LIMIT, CHILD_DATA_LIMIT))
+
+
 def test_the_worst_files_through_the_executable(tmp_path):
     for name, data in _big_files().items():
         path = tmp_path / f'{name}.yaml'
         path.write_bytes(data)
         t0 = time.monotonic()
-        with open(tmp_path / 'out', 'w+') as out, open(tmp_path / 'err', 'w+') as err:
-            proc = subprocess.Popen([str(BIN / 'check_scenario'), str(path)], stdout=out,
-                                    stderr=err, env={**os.environ, 'PYTHONUTF8': '1'})
-            # Reaped with wait4 for this child's own peak resident memory (RUSAGE_CHILDREN
-            # would be the largest of every child the test process ever had).
-            while True:
-                pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
-                if pid:
-                    break
-                if time.monotonic() - t0 > 60:
-                    proc.kill()
-                    pid, status, usage = os.wait4(proc.pid, 0)
-                    break
-                time.sleep(0.02)
-            proc.returncode = os.waitstatus_to_exitcode(status)
-            out.seek(0)
-            err.seek(0)
-            stdout, stderr = out.read(), err.read()
+        proc = subprocess.run([str(BIN / 'check_scenario'), str(path)], capture_output=True,
+                              text=True, timeout=60, env={**os.environ, 'PYTHONUTF8': '1'},
+                              preexec_fn=_limit_data)
         assert time.monotonic() - t0 < 30, name
-        assert_one_error_line(path, proc.returncode, stdout, stderr)
-        assert usage.ru_maxrss < 400_000, (name, usage.ru_maxrss)  # kilobytes on Linux
+        # Over the limit it would fail with a MemoryError traceback, not one line.
+        assert_one_error_line(path, proc.returncode, proc.stdout, proc.stderr)
+
+
+def test_the_data_limit_bites():
+    """The limit above is real: a child that allocates more than it fails."""
+    proc = subprocess.run([sys.executable, '-c', f'b = bytearray({2 * CHILD_DATA_LIMIT})'],
+                          capture_output=True, text=True, timeout=60, preexec_fn=_limit_data)
+    assert proc.returncode != 0 and 'MemoryError' in proc.stderr
