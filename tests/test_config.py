@@ -166,6 +166,10 @@ def test_a_writable_parameter_is_checked_by_the_dataclass_rule(ros_context):
         assert ok.successful and node.pursuer.config.waypoint_tolerance == 0.2
         bad = node.set_parameters([Parameter('waypoint_tolerance', value=9.0)])[0]
         assert not bad.successful and node.pursuer.config.waypoint_tolerance == 0.2
+        # A rule of the node's own (handover within 4 turn radii: 2 m here) refuses too.
+        far = node.set_parameters([Parameter('handover', value=4.5)])[0]
+        assert not far.successful and 'turn radii' in far.reason
+        assert node.pursuer.config.handover == 0.5
     finally:
         node.destroy_node()
 

@@ -70,9 +70,12 @@ def declare_config(node: Node, cls: type[C],
             new = type(current[0])(**{**{n: getattr(current[0], n) for n in spec}, **checked})
         except ConfigError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        current[0] = new
         if on_change is not None:
-            on_change(new)
+            try:
+                on_change(new)  # may refuse it too (a rule across the node's state)
+            except ConfigError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        current[0] = new
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(on_set)
