@@ -36,10 +36,9 @@ FIVE_R = np.array([1.5, 1.25, 1.0, 1.0, 1.0])
 CASES = {
     # The disc at (1, 1) holds a vertex, the one at (9.5, 5.5) crosses an edge.
     'square, across': (SQUARE, FIVE, FIVE_R),
-    # The same given clockwise.
-    'square clockwise': (SQUARE[::-1], FIVE, FIVE_R),
-    # A sixth disc wholly outside S: it must change nothing.
-    'square, one outside': (SQUARE, np.vstack([FIVE, [5, 11.5]]), np.append(FIVE_R, 1.0)),
+    # The same given clockwise, with a sixth disc wholly outside S: they change nothing.
+    'square clockwise, one outside': (SQUARE[::-1], np.vstack([FIVE, [5, 11.5]]),
+                                      np.append(FIVE_R, 1.0)),
     # Non-rectangular S, discs across and outside its boundary.
     'pentagon, across': (PENTAGON, np.array([[1.0, 3.5], [5.0, 9.7], [8.5, 1.5], [5.0, 5.0],
                                              [10.3, 6.0], [-0.8, 8.0]]),
@@ -62,10 +61,9 @@ REFERENCE = {
     ('triangle, across', 2): 0.14781649412878203,
     ('triangle, across', 3): 0.007559997587394825,
 }
-# The clockwise case and the case with a disc outside have the values of 'square, across'.
+# The clockwise case with a disc outside has the values of 'square, across'.
 for _k in (1, 2, 3):
-    REFERENCE['square clockwise', _k] = REFERENCE['square, one outside', _k] = \
-        REFERENCE['square, across', _k]
+    REFERENCE['square clockwise, one outside', _k] = REFERENCE['square, across', _k]
 
 
 def _ccw(boundary):
@@ -106,8 +104,8 @@ def _gaps(a, p, normal, theta, centres, radii):
     return np.hypot(close[..., 0], close[..., 1]) - radii
 
 
-def _measure(a, p, normal, centres, radii, k, aims):
-    """Per entry point: the measure of headings whose track meets >= k discs."""
+def _measure(a, p, normal, centres, radii, ks, aims):
+    """Per entry point and k of ``ks``: the measure of headings whose track meets >= k discs."""
     m = len(p)
     grid = np.linspace(-HALF + 1e-12, HALF - 1e-12, 97)
     # Also aim at the centres and the crossings: every disc's part in S holds one of them,
@@ -134,7 +132,8 @@ def _measure(a, p, normal, centres, radii, k, aims):
     events = np.sort(events, axis=1)
     mids = 0.5 * (events[:, 1:] + events[:, :-1])
     count = (_gaps(a, p, normal, mids, centres, radii) < 0).sum(axis=2)
-    return np.sum(np.diff(events, axis=1) * (count >= k), axis=1)
+    width = np.diff(events, axis=1)
+    return np.stack([np.sum(width * (count >= k), axis=1) for k in ks], axis=1)
 
 
 def _crossings(a, centres, radii):
@@ -153,11 +152,9 @@ def _crossings(a, centres, radii):
 
 
 @functools.lru_cache(maxsize=None)
-def _reference_cached(boundary, centres, radii, k, tol):
+def _reference_cached(boundary, centres, radii, ks, tol):
     a = _ccw(np.array(boundary))
     centres, radii = np.array(centres).reshape(-1, 2), np.array(radii)
-    if len(centres) < k:
-        return 0.0
     b = np.roll(a, -1, axis=0)
     lengths = np.hypot(*(b - a).T)
     cum = np.concatenate([[0], np.cumsum(lengths)])
@@ -179,39 +176,44 @@ def _reference_cached(boundary, centres, radii, k, tol):
         h = hi - lo
         s = (lo[:, None] + h[:, None] * smap).ravel()
         p, normal = point(s)
-        f = np.concatenate([_measure(a, p[i:i + 2000], normal[i:i + 2000], centres, radii, k,
+        f = np.concatenate([_measure(a, p[i:i + 2000], normal[i:i + 2000], centres, radii, ks,
                                      aims) for i in range(0, len(s), 2000)])
-        return (f.reshape(-1, len(g)) @ jac) * h
+        return np.einsum('pgk,g->pk', f.reshape(len(lo), len(g), len(ks)), jac) * h[:, None]
 
     lo, hi = cuts[:-1], cuts[1:]
-    whole, total = integrate(lo, hi), 0.0
+    whole, total = integrate(lo, hi), np.zeros(len(ks))
     for _ in range(60):
         if not len(lo):
-            return total / (math.pi * total_length)
+            return tuple(total / (math.pi * total_length))
         mid = 0.5 * (lo + hi)
         left, right = integrate(lo, mid), integrate(mid, hi)
-        done = np.abs(left + right - whole) < tol * (hi - lo)
-        total += np.sum((left + right)[done])
+        done = np.all(np.abs(left + right - whole) < tol * (hi - lo)[:, None], axis=1)
+        total += np.sum((left + right)[done], axis=0)
         lo, hi = np.concatenate([lo[~done], mid[~done]]), np.concatenate([mid[~done], hi[~done]])
         whole = np.concatenate([left[~done], right[~done]])
     raise RuntimeError('reference did not converge')
 
 
 def reference(boundary, centres, radii, k, tol=1e-8):
-    """P_S^k by the independent method of the module doc (error about ``tol``)."""
+    """P_S^k by the independent method of the module doc (error about ``tol``).
+
+    ``k`` may be a sequence: the values for each, from one integration.
+    """
+    ks = tuple(np.atleast_1d(k).tolist())
     key = lambda x: tuple(np.asarray(x, float).ravel())  # noqa: E731
-    return _reference_cached(tuple(map(tuple, np.asarray(boundary, float))), key(centres),
-                             key(radii), k, tol)
+    values = _reference_cached(tuple(map(tuple, np.asarray(boundary, float))), key(centres),
+                               key(radii), ks, tol)
+    return values if np.ndim(k) else values[0]
 
 
-def monte_carlo(boundary, centres, radii, k, samples, rng):
-    """Estimate P_S^k by sampling tracks; return (estimate, standard error)."""
+def monte_carlo(boundary, centres, radii, ks, samples, rng):
+    """Estimate P_S^k for each k of ``ks`` by sampling tracks: (estimates, standard errors)."""
     a = _ccw(boundary)
     b = np.roll(a, -1, axis=0)
     lengths = np.hypot(*(b - a).T)
     cum = np.concatenate([[0], np.cumsum(lengths)])
     centres, radii = np.asarray(centres, float).reshape(-1, 2), np.asarray(radii, float)
-    seen = 0
+    seen = np.zeros(len(ks))
     for start in range(0, samples, 250_000):
         m = min(250_000, samples - start)
         s = rng.uniform(0, cum[-1], m)
@@ -225,9 +227,9 @@ def monte_carlo(boundary, centres, radii, k, samples, rng):
         for c, r in zip(centres, radii):
             t = np.clip(np.einsum('ij,ij->i', c - p, u), 0.0, length)
             hits += np.hypot(*(p + t[:, None] * u - c).T) <= r
-        seen += int(np.sum(hits >= k))
+        seen += [np.sum(hits >= k) for k in ks]
     est = seen / samples
-    return est, math.sqrt(max(est * (1 - est), 1e-300) / samples)
+    return est, np.sqrt(np.maximum(est * (1 - est), 1e-300) / samples)
 
 
 def test_reference_matches_the_closed_form_of_the_notes():
@@ -241,23 +243,26 @@ def test_a_disc_wholly_outside_is_never_seen():
     assert track_coverage(SQUARE, [(5, 12)], [1.0], 1) == 0.0
     assert track_coverage(SQUARE, [(5, 12)], [1.0], 1, tol=1e-6) == 0.0
     # And the issue's k = 2 example: the five discs plus one outside (0.1839 before).
-    assert track_coverage(*CASES['square, one outside'], 2) == pytest.approx(
+    assert track_coverage(*CASES['square clockwise, one outside'], 2) == pytest.approx(
         REFERENCE['square, across', 2], abs=BOUNDS[4.0])
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('name', ['square, across', 'pentagon, across', 'triangle, across'])
-@pytest.mark.parametrize('k', [1, 2, 3])
-def test_stored_values_are_the_reference_s(name, k):
-    # The clockwise and the disc-outside variants are computed too: the reference itself
-    # must not see the outside disc nor care about the orientation.
+@pytest.mark.parametrize('name', ['square clockwise, one outside', 'pentagon, across',
+                                  'triangle, across'])
+def test_stored_values_are_the_reference_s(name):
+    # (The first has the values of 'square, across': the reference itself must not see the
+    # outside disc nor care about the orientation.)
     boundary, centres, radii = CASES[name]
-    assert reference(boundary, centres, radii, k, tol=1e-8) == pytest.approx(
-        REFERENCE[name, k], abs=2e-8)
-    if name == 'square, across' and k == 2:
-        for other in ('square clockwise', 'square, one outside'):
-            assert reference(*CASES[other], k, tol=1e-8) == pytest.approx(
-                REFERENCE[name, k], abs=2e-8)
+    values = reference(boundary, centres, radii, (1, 2, 3), tol=1e-8)
+    assert values == pytest.approx([REFERENCE[name, k] for k in (1, 2, 3)], abs=2e-8)
+
+
+def test_the_outside_disc_changes_nothing_and_clockwise_is_the_same():
+    for k in (1, 2, 3):
+        for mode in ({'tol': 1e-8}, {'panels_per_metre': 4.0}, {'panels_per_metre': 1.0}):
+            assert track_coverage(*CASES['square clockwise, one outside'], k, **mode) == \
+                pytest.approx(track_coverage(*CASES['square, across'], k, **mode), abs=1e-12)
 
 
 @pytest.mark.parametrize('name', list(CASES))
@@ -285,25 +290,25 @@ def test_fixed_rules_are_within_their_bounds(name, k):
     assert batch == pytest.approx(truth, abs=BOUNDS[1.0])
 
 
-@pytest.mark.parametrize('name', ['square, one outside', 'pentagon, across',
+@pytest.mark.parametrize('name', ['square clockwise, one outside', 'pentagon, across',
                                   'triangle, across'])
-@pytest.mark.parametrize('k', [1, 2, 3])
-def test_agrees_with_monte_carlo(name, k):
+def test_agrees_with_monte_carlo(name):
     boundary, centres, radii = CASES[name]
-    estimate, err = monte_carlo(boundary, centres, radii, k, 200_000,
-                                np.random.default_rng(k))
-    assert abs(REFERENCE[name, k] - estimate) < 4 * err, (estimate, err)
-    exact = track_coverage(boundary, centres, radii, k, tol=1e-7)
-    assert abs(exact - estimate) < 4 * err, (exact, estimate, err)
+    estimate, err = monte_carlo(boundary, centres, radii, (1, 2, 3), 200_000,
+                                np.random.default_rng(1))
+    for k, e, s in zip((1, 2, 3), estimate, err):
+        assert abs(REFERENCE[name, k] - e) < 4 * s, (k, e, s)
+        exact = track_coverage(boundary, centres, radii, k, tol=1e-7)
+        assert abs(exact - e) < 4 * s, (k, exact, e, s)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('name', ['square, one outside', 'pentagon, across',
+@pytest.mark.parametrize('name', ['square clockwise, one outside', 'pentagon, across',
                                   'triangle, across'])
-@pytest.mark.parametrize('k', [1, 2, 3])
-def test_agrees_with_monte_carlo_of_two_million_tracks(name, k):
+def test_agrees_with_monte_carlo_of_two_million_tracks(name):
     boundary, centres, radii = CASES[name]
-    estimate, err = monte_carlo(boundary, centres, radii, k, 2_000_000,
-                                np.random.default_rng(10 + k))
-    exact = track_coverage(boundary, centres, radii, k, tol=1e-8)
-    assert abs(exact - estimate) < 4 * err, (exact, estimate, err)
+    estimate, err = monte_carlo(boundary, centres, radii, (1, 2, 3), 2_000_000,
+                                np.random.default_rng(10))
+    for k, e, s in zip((1, 2, 3), estimate, err):
+        exact = track_coverage(boundary, centres, radii, k, tol=1e-8)
+        assert abs(exact - e) < 4 * s, (k, exact, e, s)
