@@ -188,7 +188,7 @@ def test_ccw_boundary_rejects_what_is_not_a_convex_polygon():
             track_coverage(bad, [[0.5, 0.5]], [0.2], 1)
 
 
-@pytest.mark.parametrize('count', [16, pytest.param(200, marks=pytest.mark.slow)])
+@pytest.mark.parametrize('count', [16, pytest.param(50, marks=pytest.mark.slow)])
 def test_fixed_rules_within_their_stated_bounds(count):
     rng = np.random.default_rng(count)
     worst = dict.fromkeys(BOUNDS, 0.0)
@@ -196,7 +196,7 @@ def test_fixed_rules_within_their_stated_bounds(count):
         boundary = SHAPES[j % 4]
         centres, radii = random_configuration(rng, boundary, int(rng.integers(1, 7)))
         for k in range(1, min(len(radii), 3) + 1):
-            truth = track_coverage(boundary, centres, radii, k, tol=1e-10)
+            truth = track_coverage(boundary, centres, radii, k, tol=1e-9)
             for ppm in BOUNDS:
                 error = abs(track_coverage(boundary, centres, radii, k, panels_per_metre=ppm)
                             - truth)

@@ -24,8 +24,11 @@ The search, all of it seeded by ``seed``:
    (4 panels per metre: error <= 1e-4); the best is returned with its P_S^k in the
    tolerance mode (1e-6).
 
-On the empty 10 m x 10 m map with the paper's radii (k = 2, margin 0.1 m) ten seeds end
-within 5e-4 of each other (0.3881-0.3884; the benchmark prints them).
+On the empty 10 m x 10 m map with the paper's radii, k = 2: ten seeds end at 0.38841-0.38842
+with margin 0.1 m (differential evolution, used before, gave 0.348-0.386 over five), five at
+0.39090-0.39094 with none and three at 0.37901-0.37902 with 0.4 m; k = 1: 0.77891-0.77892,
+which a Nelder-Mead polish on the tolerance mode raises by less than 2e-5. Each takes
+15-50 s on two shared cores (benchmarks/bench_planner.py, section 8).
 """
 
 from dataclasses import dataclass
