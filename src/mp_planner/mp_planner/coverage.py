@@ -54,13 +54,13 @@ class _Geometry:
     cum: np.ndarray  # (E + 1,) arc length at each vertex
     unit: np.ndarray  # (E, 2) edge directions
     normal: np.ndarray  # (E,) inward normal angles (left normals)
+    offset: np.ndarray  # (E,) cross product of each edge's direction and its first vertex
     key: tuple  # the vertices, hashable
 
     def inside(self, pts: np.ndarray, eps: float = 1e-9) -> np.ndarray:
         """Return which points (..., 2) lie in S, or within ``eps`` metres outside it."""
-        rel = pts[..., None, :] - self.a
-        cross = self.unit[:, 0] * rel[..., 1] - self.unit[:, 1] * rel[..., 0]
-        return np.all(cross >= -eps, axis=-1)
+        cross = self.unit[:, 0] * pts[..., 1, None] - self.unit[:, 1] * pts[..., 0, None]
+        return np.all(cross >= self.offset - eps, axis=-1)
 
 
 @lru_cache(maxsize=64)
@@ -88,8 +88,9 @@ def _geometry_cached(shape: tuple, data: bytes) -> _Geometry:
     lengths = np.hypot(d[:, 0], d[:, 1])
     unit = d / lengths[:, None]
     geo = _Geometry(a, d, lengths, np.concatenate([[0.0], np.cumsum(lengths)]), unit,
-                    np.arctan2(unit[:, 0], -unit[:, 1]), tuple(map(tuple, a)))
-    for v in (geo.a, geo.d, geo.lengths, geo.cum, geo.unit, geo.normal):
+                    np.arctan2(unit[:, 0], -unit[:, 1]),
+                    unit[:, 0] * a[:, 1] - unit[:, 1] * a[:, 0], tuple(map(tuple, a)))
+    for v in (geo.a, geo.d, geo.lengths, geo.cum, geo.unit, geo.normal, geo.offset):
         v.setflags(write=False)
     return geo
 
@@ -303,27 +304,29 @@ def _intervals(g: _Geometry, points: np.ndarray, normals: np.ndarray, centres: n
         # D ∩ S, among its tangent points that lie in S and its corners.
         gi, ni = np.nonzero(stick)
         base, nrm = points[gi], normals[gi][..., None]  # (s, m, 2), (s, m, 1)
+        cn, sn = cos_n[gi], sin_n[gi]
         r = radii[gi, ni][:, None]
         tangent = np.sqrt(np.maximum(dist[gi, :, ni] ** 2 - r ** 2, 0.0))
-        cands = []
-        for ang in (lo[gi, :, ni], hi[gi, :, ni]):
-            touch = base + tangent[..., None] * np.stack(
-                [np.cos(ang + nrm[..., 0]), np.sin(ang + nrm[..., 0])], axis=-1)
-            cands.append(np.where(g.inside(touch), ang, np.nan)[..., None])
+        ends = np.stack([lo[gi, :, ni], hi[gi, :, ni]], axis=-1)  # (s, m, 2)
+        heading = ends + nrm
+        touch = base[:, :, None, :] + tangent[..., None, None] * np.stack(
+            [np.cos(heading), np.sin(heading)], axis=-1)
         # Keep only as many corner slots as the disc with the most corners needs.
         pts = corners[gi, ni]
         order = np.argsort(np.isnan(pts[..., 0]), axis=1, kind='stable')
         pts = np.take_along_axis(pts, order[..., None], axis=1)
         pts = pts[:, :int(np.max(np.sum(~np.isnan(pts[..., 0]), axis=1)))]
         w = pts[:, None, :, :] - base[:, :, None, :]  # (s, m, slots, 2)
-        cands.append(np.clip(_relative(w, np.cos(nrm), np.sin(nrm)), -HALF_PI, HALF_PI))
-        cands = np.concatenate(cands, axis=2)
-        with np.errstate(invalid='ignore'):
-            lo[gi, :, ni] = np.nanmin(cands, axis=2)
-            hi[gi, :, ni] = np.nanmax(cands, axis=2)
-            if detail:
-                source[gi, :, ni, 0] = np.nanargmin(cands, axis=2)
-                source[gi, :, ni, 1] = np.nanargmax(cands, axis=2)
+        cands = np.concatenate([np.where(g.inside(touch), ends, np.nan), np.clip(
+            _relative(w, cn, sn), -HALF_PI, HALF_PI)], axis=2)
+        missing = np.isnan(cands)
+        low = np.where(missing, np.inf, cands)
+        high = np.where(missing, -np.inf, cands)
+        lo[gi, :, ni] = np.min(low, axis=2)
+        hi[gi, :, ni] = np.max(high, axis=2)
+        if detail:
+            source[gi, :, ni, 0] = np.argmin(low, axis=2)
+            source[gi, :, ni, 1] = np.argmax(high, axis=2)
     lo = np.where(outside, np.maximum(lo, -HALF_PI), -HALF_PI)
     hi = np.where(outside, np.minimum(hi, HALF_PI), HALF_PI)
     # No boundary crossing, no vertex inside and the centre outside S: D ∩ S is empty.
