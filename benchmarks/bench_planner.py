@@ -9,6 +9,10 @@
 4. A full replan of the paper's scenario (decompositions, graphs, rewards, channels, five
    pursuers).
 5. The weights' effect on the channels.
+6. The planner's replans over the default run.
+7. Coverage gains over a decomposition's cells: the plain rule and the one with the
+   crossings, against exact differences.
+8. Placement: P_S^2 over seeds, and its time.
 Medians of repeats; the machine is shared, so compare ratios, not absolute times.
 """
 
@@ -42,35 +46,114 @@ def timed(fn, repeat: int) -> tuple[float, object]:
 
 def bench_coverage(quick: bool) -> None:
     """Print P_S^k evaluation rates and the exact-vs-Monte-Carlo comparison."""
-    print('1. P_S^k evaluations per second (k = 2, 4 panels/m x 4 Gauss nodes)')
+    print('1. P_S^k evaluations per second (k = 2; 4 Gauss nodes a panel, panels split at '
+          "the circles' crossings)")
     rng = np.random.default_rng(0)
     square = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], dtype=float)
     for n in (5, 50):
         centres = rng.uniform(0.5, 9.5, (n, 2))
         radii = rng.uniform(0.5, 1.5, n)
         reps = 20 if quick else 100
-        t, _ = timed(lambda c=centres, r=radii: track_coverage(square, c, r, 2), reps)
-        print(f'   n = {n:2d}: {1 / t:8.0f} evaluations/s ({t * 1e3:.2f} ms each)')
+        rates = []
+        for label, kwargs in (('4 panels/m', {}), ('1 panel/m', {'panels_per_metre': 1.0}),
+                              ('tol 1e-7', {'tol': 1e-7})):
+            t, _ = timed(lambda c=centres, r=radii, kw=kwargs: track_coverage(
+                square, c, r, 2, **kw), reps if 'tol' not in kwargs else max(3, reps // 10))
+            rates.append(f'{label}: {1 / t:6.0f}/s ({t * 1e3:.2f} ms)')
+        print(f'   n = {n:2d}: ' + ', '.join(rates))
     print('2. Time to 1e-3 accuracy, exact vs Monte Carlo (paper radii, random placement)')
     centres = rng.uniform(1, 9, (5, 2))
     radii = np.array([1.5, 1.25, 1, 1, 1])
-    reference = track_coverage(square, centres, radii, 2, tol=1e-7)
+    reference = track_coverage(square, centres, radii, 2, tol=1e-9)
     samples = int(math.ceil(reference * (1 - reference) / 1e-6))
-    # Side by side, in alternating rounds: the machine's load changes both alike.
-    ratios, exacts, mcs = [], [], []
+    # Side by side, in alternating rounds: the machine's load changes both alike. The exact
+    # value: the 1 panel/m rule (stated error bound 5e-4), and the tolerance mode at 1e-3.
+    ratios, exacts, tols, mcs = [], [], [], []
     for r in range(3 if quick else 7):
-        t_exact, exact = timed(lambda: track_coverage(square, centres, radii, 2, tol=1e-3), 5)
+        t_exact, exact = timed(lambda: track_coverage(square, centres, radii, 2,
+                                                      panels_per_metre=1.0), 5)
+        t_tol, exact_tol = timed(lambda: track_coverage(square, centres, radii, 2, tol=1e-3),
+                                 3)
         t_mc, (est, err) = timed(lambda r=r: coverage_monte_carlo(
             square, centres, radii, 2, samples, np.random.default_rng(r)), 1)
         ratios.append(t_mc / t_exact)
         exacts.append(t_exact)
+        tols.append(t_tol)
         mcs.append(t_mc)
-    print(f'   exact: median {statistics.median(exacts) * 1e3:.2f} ms, error '
-          f'{abs(exact - reference):.1e}')
+    print(f'   exact, 1 panel/m: median {statistics.median(exacts) * 1e3:.2f} ms, error '
+          f'{abs(exact - reference):.1e}; tolerance mode 1e-3: median '
+          f'{statistics.median(tols) * 1e3:.1f} ms, error {abs(exact_tol - reference):.1e}')
     print(f'   Monte Carlo: {samples} tracks, median {statistics.median(mcs) * 1e3:.1f} ms, '
           f'error {abs(est - reference):.1e} (std. error {err:.1e})')
     print(f'   ratio: exact is {statistics.median(ratios):.0f}x faster at equal accuracy '
           f'(median of {len(ratios)} rounds; {min(ratios):.0f}x to {max(ratios):.0f}x)')
+
+
+def bench_gains(quick: bool) -> None:
+    """Print the planner's coverage gains against exact differences, and their cost."""
+    from mp_planner.coverage import (
+        exact_gains,
+        gains_from_intervals,
+        heading_intervals,
+        perimeter_rule,
+    )
+    from mp_planner.cspace import hypothesis_c_target
+    print('7. Coverage gains of one pursuer over the cells of a decomposition (paper '
+          'scenario, two tracks, 1 panel/m)')
+    sc, boundary, free, pursuers, tracks = paper_replan_inputs()
+    centres = np.array([(p.x, p.y) for p in pursuers])
+    radii = np.array([p.sensor_radius for p in pursuers])
+    d = decompose(free, [hypothesis_c_target(t.points, t.half_width, 1.0) for t in tracks])
+    cand = np.array([c.centroid for c in d.cells])
+    rule = perimeter_rule(boundary, 1.0)
+    lo, hi = heading_intervals(boundary, rule, centres, radii)
+    c_lo, c_hi = heading_intervals(boundary, rule, cand, np.full(len(cand), 1.0))
+    now = track_coverage(boundary, centres, radii, sc.k_coverage, panels_per_metre=1.0)
+    reps = 10 if quick else 30
+    t_plain, plain = timed(lambda: gains_from_intervals(rule, lo, hi, sc.k_coverage, 2, c_lo,
+                                                        c_hi), reps)
+    t_exact, exact = timed(lambda: exact_gains(
+        boundary, rule, centres, radii, sc.k_coverage, 2, cand, c_lo, c_hi,
+        sensor_intervals=(lo, hi), now=now), reps)
+    t_sweep, _ = timed(lambda: heading_intervals(boundary, rule, cand, np.full(len(cand), 1.0)),
+                       reps)
+    truth_now = track_coverage(boundary, centres, radii, sc.k_coverage, tol=1e-9)
+    truth = []
+    for c in cand:
+        moved = centres.copy()
+        moved[2] = c
+        truth.append(track_coverage(boundary, moved, radii, sc.k_coverage, tol=1e-9) - truth_now)
+    truth = np.array(truth)
+    print(f"   {len(cand)} cells: the plain rule (the planner's gains_from_intervals) "
+          f'{t_plain * 1e3:.2f} ms, largest error {np.abs(plain - truth).max():.1e}; with the '
+          f'crossings (exact_gains) {t_exact * 1e3:.2f} ms, largest error '
+          f"{np.abs(exact - truth).max():.1e}; the cells' sweep (cached by the planner) "
+          f'{t_sweep * 1e3:.2f} ms')
+
+
+def bench_placement(quick: bool) -> None:
+    """Print place_sensors' values over seeds and its time."""
+    from mp_planner.placement import place_sensors
+    print('8. Placement (place_sensors, default settings): P_S^2 over seeds, and time')
+    square = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], dtype=float)
+    radii = np.array([1.5, 1.25, 1, 1, 1])
+    rho = 0.25 / math.sqrt(2.0)
+    sc = load_scenario('paper')
+    maps = (('empty 10 m x 10 m, margin 0.1 m', square, free_space(square, [], rho), 0.1),
+            ('paper map, margin 2 m', np.asarray(sc.boundary), free_space(
+                sc.boundary, sc.obstacles, rho), 2.0))
+    for label, boundary, free, margin in maps:
+        values, times = [], []
+        for seed in range(2 if quick else 5):
+            t = time.perf_counter()
+            result = place_sensors(boundary, free, radii, np.full(5, rho), 2, margin=margin,
+                                   seed=seed)
+            times.append(time.perf_counter() - t)
+            values.append(result.value)
+        print(f'   {label}: seeds 0..{len(values) - 1}: ' +
+              ', '.join(f'{v:.4f}' for v in values) +
+              f' (spread {max(values) - min(values):.4f}); median {statistics.median(times):.1f}'
+              f' s each')
 
 
 def obstacle_field(count: int, rng: np.random.Generator) -> tuple[list, float]:
@@ -241,6 +324,8 @@ def main() -> None:
     bench_replan(args.quick)
     bench_weights()
     bench_run_replans()
+    bench_gains(args.quick)
+    bench_placement(args.quick)
 
 
 if __name__ == '__main__':
