@@ -48,6 +48,9 @@ COARSE_PANELS = 1.0
 FINE_PANELS = 4.0
 """Panels per metre of the final polish's rule (error <= 1e-4)."""
 
+SLACK = 2e-3
+"""Metres the polish keeps inside the constraints: positions rounded to 1 mm stay feasible."""
+
 
 @dataclass(frozen=True)
 class Placement:
@@ -91,7 +94,7 @@ class _Problem:
         self.boundary, self.free, self.radii, self.plat = boundary, free, radii, plat
         self.k, self.margin, self.n = k, margin, len(radii)
         self.pairs = np.triu_indices(self.n, 1)
-        self.need = plat[self.pairs[0]] + plat[self.pairs[1]] + margin
+        self.need = plat[self.pairs[0]] + plat[self.pairs[1]] + margin + SLACK
         self.edge = free.boundary
         self.vertices = ccw_boundary(boundary)
         self.middle = self.vertices.mean(axis=0)
@@ -126,7 +129,7 @@ class _Problem:
         gap = np.hypot(*(conf[i] - conf[j]).T) - self.need
         depth = shapely.distance(self.edge, shapely.points(conf))
         depth = np.where(shapely.contains_xy(self.free, conf[:, 0], conf[:, 1]), depth, -depth)
-        return np.concatenate([gap, depth])
+        return np.concatenate([gap, depth - SLACK])
 
     def feasible(self, conf: np.ndarray) -> bool:
         return bool(violation(conf.reshape(1, self.n, 2), self.free, self.plat,
