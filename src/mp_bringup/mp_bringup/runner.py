@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import time
 from typing import Any, Callable, Mapping, Optional
 
+from mp_bringup.faults import FaultyLink
 from mp_bringup.run_data import run_from_messages, RunData
 from mp_msgs_py import conversions as cv
 from mp_msgs_py.config import ConfigError, from_parameters
@@ -74,21 +75,34 @@ def _wire_time(t: float) -> float:
 class Bus:
     """Delivers what a stage publishes to the stages that subscribe, and keeps it all."""
 
-    def __init__(self, stages: list[Any]):
+    def __init__(self, stages: list[Any], link: Optional[FaultyLink] = None,
+                 keep: Optional[Callable[[str], bool]] = None):
         self._readers: dict[str, list[Any]] = defaultdict(list)
         for stage in stages:
             for topic in stage.subscriptions:
                 self._readers[topic.name].append(stage)
         self.wire: list[tuple[str, int, Any]] = []
         """``(absolute topic, sim time in ns, message)``: what a recorder would write."""
+        self.link = link
+        """Decides what is delivered when (message faults); the wire keeps what was sent."""
+        self.keep = keep
+        """Which topics the wire keeps (all if None): a long run need not keep its odometry."""
 
     def publish(self, t: float, box: Outbox) -> None:
-        """Deliver every message of ``box`` published at ``t``."""
+        """Deliver every message of ``box`` published at ``t`` (and the link's now due)."""
         stamp = cv.nanoseconds(t)
         for topic, msg in box:
-            self.wire.append((topic if topic.startswith('/') else f'/{topic}', stamp, msg))
+            if self.keep is None or self.keep(topic):
+                self.wire.append((topic if topic.startswith('/') else f'/{topic}', stamp, msg))
+            if self.link is not None:
+                self.link.send(t, topic, msg)
+                continue
             for reader in self._readers.get(topic, ()):
                 reader.take(topic, msg)
+        if self.link is not None:
+            for topic, msg in self.link.due(t):
+                for reader in self._readers.get(topic, ()):
+                    reader.take(topic, msg)
 
 
 StageHook = Callable[[str, Any, float, float, Outbox], None]
@@ -97,11 +111,15 @@ StageHook = Callable[[str, Any, float, float, Outbox], None]
 
 def run_in_process(scenario: Scenario, configs: StageConfigs = StageConfigs(),
                    on_step: Optional[Callable[[float], None]] = None,
-                   on_stage: Optional[StageHook] = None) -> RunData:
+                   on_stage: Optional[StageHook] = None,
+                   link: Optional[FaultyLink] = None,
+                   keep: Optional[Callable[[str], bool]] = None) -> RunData:
     """Run ``scenario`` to its end and return what a recorder would have seen.
 
     ``on_step(t)`` is called after every step (a progress bar), ``on_stage`` after every
     stage's step (``sim``, ``tracker``, ``planner``, ``pursuit_<i>``: a benchmark's timer).
+    ``link`` faults the messages (:mod:`mp_bringup.faults`), ``keep(topic)`` picks what is
+    recorded (:class:`Bus`).
     """
     sim = SimPorts(scenario, configs.sim)
     tracker = TrackerPorts(scenario, configs.tracker)
@@ -111,7 +129,7 @@ def run_in_process(scenario: Scenario, configs: StageConfigs = StageConfigs(),
     # The lockstep chain's order after the sim.
     chain = [('tracker', tracker), ('planner', planner),
              *((f'pursuit_{i}', p) for i, p in enumerate(pursuits))]
-    bus = Bus([sim, *(ports for _, ports in chain)])
+    bus = Bus([sim, *(ports for _, ports in chain)], link, keep)
     bus.publish(0.0, planner.initial())
     box = sim.start()
     clock = time.perf_counter
