@@ -7,7 +7,14 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
 from mp_msgs_py import conversions as cv, names
-from mp_msgs_py.domain import Capture, Collision, Detection, TargetState, UnicycleState
+from mp_msgs_py.domain import (
+    Capture,
+    Collision,
+    Detection,
+    TargetState,
+    TrackEstimate,
+    UnicycleState,
+)
 
 coord = st.floats(-1e4, 1e4, allow_nan=False)
 angle = st.floats(-math.pi + 1e-9, math.pi, allow_nan=False)
@@ -161,3 +168,79 @@ def test_events_round_trip(events):
     msg = wire(cv.events_to_msg(events))
     assert cv.events_from_msg(msg) == events
     assert msg.layout.dim[1].label == 'track_id,events'
+
+
+def _bits(value):
+    """``value`` with every float as its type and bits: equal means the same to the last bit."""
+    if isinstance(value, (list, tuple)):
+        return type(value), tuple(_bits(v) for v in value)
+    if isinstance(value, dict):
+        return dict, tuple((_bits(k), _bits(v)) for k, v in value.items())
+    if hasattr(value, '__dataclass_fields__'):
+        return type(value), tuple(_bits(getattr(value, f)) for f in value.__dataclass_fields__)
+    if isinstance(value, float):
+        return type(value), float(value).hex()
+    return type(value), value
+
+
+weird = st.one_of(coord, st.sampled_from([0.0, -0.0, 1e-300, -1e-300, 5e-324, 1e300, math.pi,
+                                          -math.pi, math.pi / 2, -math.pi / 2]))
+cov = st.tuples(positive, st.floats(-0.99, 0.99), positive).map(
+    lambda c: (c[0], c[1] * math.sqrt(c[0] * c[2]), c[1] * math.sqrt(c[0] * c[2]), c[2]))
+
+
+@given(st.data())
+def test_deferred_messages_read_back_what_the_messages_do(data):
+    # Each decoder reads a Deferred message without building it (its round trip); the value
+    # must be the one the real message gives, float for float and type for type.
+    d = data.draw
+    state = UnicycleState(d(weird), d(weird), d(weird), d(weird), d(weird))
+    target = TargetState(d(st.integers(0, 99)), d(stamp), d(weird), d(weird), d(weird),
+                         d(weird))
+    track = TrackEstimate(d(st.integers(0, 10**6)), d(stamp), d(weird), d(weird),
+                             d(weird), d(weird), d(cov), d(cov))
+    det = Detection(d(stamp), d(st.integers(0, 9)), d(weird), d(weird),
+                    d(st.one_of(cov, st.just((0.0, 0.0, 0.0, 0.0)))))
+    events = d(st.dictionaries(st.integers(0, 10**6), st.integers(0, 10**6), max_size=5))
+    modes = {i: d(st.sampled_from(['detect', 'observe', 'pursue'])) for i in range(3)}
+    targets = {i: d(st.integers(-1, 50)) for i in range(3)}
+    path = d(st.lists(st.tuples(weird, weird), max_size=6))
+    t = d(stamp)
+    cases = [(cv.clock_msg, (t,), cv.clock_time, ()),
+             (cv.twist_to_msg, (d(weird), d(weird)), cv.twist_from_msg, ()),
+             (cv.odometry_from_state, (state, t, 'base_link'), cv.state_from_odometry, ()),
+             (cv.detection_to_msg, (det,), cv.detection_from_msg, (det.sensor,)),
+             (cv.target_to_msg, (target,), cv.target_from_msg, ()),
+             (cv.capture_to_msg, (Capture(t, target.target_id, 2, target.x, target.y),
+                                  target), cv.capture_from_msg, (2,)),
+             (cv.track_to_msg, (track,), cv.track_from_msg, ()),
+             (cv.events_to_msg, (events,), cv.events_from_msg, ()),
+             (cv.status_to_msg, (t, modes, targets), cv.status_from_msg, ()),
+             (cv.path_to_msg, (t, path), cv.path_from_msg, ())]
+    for encoder, args, decoder, extra in cases:
+        deferred = cv.Deferred(encoder, *args)
+        got = decoder(deferred, *extra)
+        assert deferred._msg is None or decoder is cv.capture_from_msg, encoder.__name__
+        assert _bits(got) == _bits(decoder(encoder(*args), *extra)), encoder.__name__
+        assert _bits(decoder(deferred, *extra)) == _bits(got)  # and again (kept)
+
+
+def test_a_deferred_message_is_read_once_and_is_the_message_field_by_field():
+    calls = []
+
+    def checked(msg):
+        calls.append(msg)
+        return cv.state_from_odometry(msg)[1]
+    state = UnicycleState(1.0, 2.0, 0.5, 0.25, -0.1)
+    deferred = cv.Deferred(cv.odometry_from_state, state, 3.25, 'pursuer_0/base_link')
+    assert cv.read(deferred, checked) is cv.read(deferred, checked)
+    assert len(calls) == 1 and deferred._msg is None
+    real = cv.odometry_from_state(state, 3.25, 'pursuer_0/base_link')
+    # Anything but a decoder gets the real message, built once.
+    assert deferred.child_frame_id == real.child_frame_id
+    assert deferred.msg is deferred.msg and deferred.msg == real
+    assert wire(deferred.msg) == real
+    # A real message is read every time (the nodes' messages are their own).
+    cv.read(real, checked)
+    cv.read(real, checked)
+    assert len(calls) == 3

@@ -87,7 +87,7 @@ def run_from_messages(items: Iterable[tuple[str, int, object]]) -> RunData:
                     modes[i] = mode
                     run.modes.append((t, i, mode))
         elif topic == names.CLOCK:
-            run.end_time = max(run.end_time, cv.time_from_msg(msg.clock))
+            run.end_time = max(run.end_time, cv.clock_time(msg))
         elif topic in (f'/{names.TRACKS_CONFIRMED}', f'/{names.TRACKS_PARTIAL}'):
             track = cv.track_from_msg(msg)
             confirmed = topic == f'/{names.TRACKS_CONFIRMED}'

@@ -68,10 +68,6 @@ def stage_configs(overrides: Optional[Mapping[str, Mapping[str, Any]]] = None) -
     return StageConfigs(**out)
 
 
-def _wire_time(t: float) -> float:
-    return cv.time_from_msg(cv.time_to_msg(t))
-
-
 class Bus:
     """Delivers what a stage publishes to the stages that subscribe, and keeps it all."""
 
@@ -121,10 +117,11 @@ def run_in_process(scenario: Scenario, configs: StageConfigs = StageConfigs(),
     ``link`` faults the messages (:mod:`mp_bringup.faults`), ``keep(topic)`` picks what is
     recorded (:class:`Bus`).
     """
-    sim = SimPorts(scenario, configs.sim)
-    tracker = TrackerPorts(scenario, configs.tracker)
-    planner = PlannerPorts(scenario, configs.planner)
-    pursuits = [PursuitPorts(scenario, i, configs.pursuit)
+    # Deferred messages: the same values as rclpy messages, built only if read as messages.
+    sim = SimPorts(scenario, configs.sim, deferred=True)
+    tracker = TrackerPorts(scenario, configs.tracker, deferred=True)
+    planner = PlannerPorts(scenario, configs.planner, deferred=True)
+    pursuits = [PursuitPorts(scenario, i, configs.pursuit, deferred=True)
                 for i in range(len(scenario.pursuers))]
     # The lockstep chain's order after the sim.
     chain = [('tracker', tracker), ('planner', planner),
@@ -134,7 +131,7 @@ def run_in_process(scenario: Scenario, configs: StageConfigs = StageConfigs(),
     box = sim.start()
     clock = time.perf_counter
     while True:
-        t = _wire_time(sim.stage.t)
+        t = cv.wire_time(sim.stage.t)
         bus.publish(t, box)
         for name, ports in chain:
             start = clock()

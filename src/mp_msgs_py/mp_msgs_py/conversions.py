@@ -25,7 +25,7 @@ The layouts are chosen so that a stock ``ros2 topic echo`` shows what each field
 """
 
 import math
-from typing import Sequence
+from typing import Any, Callable, Optional, Sequence
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -37,6 +37,7 @@ from geometry_msgs.msg import (
     Twist,
 )
 from nav_msgs.msg import Odometry, Path
+import numpy as np
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Int32MultiArray, MultiArrayDimension
 
@@ -56,17 +57,89 @@ UNKNOWN_VARIANCE = 1.0e6
 _NS = 1_000_000_000
 
 
-def time_to_msg(t: float) -> Time:
-    """Return ``t`` seconds as a builtin_interfaces/Time (rounded to the nanosecond)."""
+class Deferred:
+    """A message of the in-process runner, built only if something reads its fields.
+
+    It holds its encoder and the encoder's arguments. A decoder given one reads it without
+    building it, through the same arithmetic as encoding then decoding (the same value to
+    the last bit: :data:`_ROUND_TRIPS`), once per message whoever reads it; any other
+    access (a field, a recorder) gets the real message, built once (:attr:`msg`).
+    """
+
+    __slots__ = ('encoder', 'args', '_msg', '_read')
+
+    def __init__(self, encoder: Callable[..., Any], *args: Any):
+        self.encoder = encoder
+        self.args = args
+        self._msg = None
+        self._read: Optional[dict] = None
+
+    @property
+    def msg(self) -> Any:
+        """The real message (built at the first access)."""
+        if self._msg is None:
+            self._msg = self.encoder(*self.args)
+        return self._msg
+
+    def __getattr__(self, name: str) -> Any:
+        # Only names that are not this class's own: a field of the real message.
+        return getattr(self.msg, name)
+
+    def read(self, fn: Callable[..., Any], *extra: Any) -> Any:
+        """Return ``fn(message, *extra)``, computed once (``fn`` must be pure)."""
+        key = (fn, extra)
+        if self._read is None:
+            self._read = {}
+        elif key in self._read:
+            return self._read[key]
+        pure = _ROUND_TRIPS.get((self.encoder, fn))
+        if pure is not None:
+            value = pure(*self.args, *extra)
+        elif fn in _DECODERS:  # a decoder with no round trip for this encoder
+            value = fn(self.msg, *extra)
+        else:  # a function of decoders (a decoding and its checks): they read this
+            value = fn(self, *extra)
+        self._read[key] = value
+        return value
+
+
+def build(encoder: Callable[..., Any], *args: Any) -> Any:
+    """Return the message ``encoder(*args)`` (a node's way; the runner's: :class:`Deferred`)."""
+    return encoder(*args)
+
+
+def read(msg: Any, fn: Callable[..., Any], *extra: Any) -> Any:
+    """Return ``fn(msg, *extra)`` for a pure ``fn``, once per message of the runner."""
+    if type(msg) is Deferred:
+        return msg.read(fn, *extra)
+    return fn(msg, *extra)
+
+
+def _split_time(t: float) -> tuple[int, int]:
     if not math.isfinite(t) or t < 0.0:
         raise ValueError(f'time must be finite and >= 0, got {t}')
     ns = round(t * _NS)
-    return Time(sec=ns // _NS, nanosec=ns % _NS)
+    return ns // _NS, ns % _NS
+
+
+def time_to_msg(t: float) -> Time:
+    """Return ``t`` seconds as a builtin_interfaces/Time (rounded to the nanosecond)."""
+    sec, nanosec = _split_time(t)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def _seconds(sec: int, nanosec: int) -> float:
+    return sec + nanosec * 1e-9
 
 
 def time_from_msg(msg: Time) -> float:
     """Return a builtin_interfaces/Time as float seconds."""
-    return msg.sec + msg.nanosec * 1e-9
+    return _seconds(msg.sec, msg.nanosec)
+
+
+def wire_time(t: float) -> float:
+    """Return ``t`` as it reads back from a message (``time_from_msg(time_to_msg(t))``)."""
+    return _seconds(*_split_time(t))
 
 
 def nanoseconds(t: float) -> int:
@@ -79,14 +152,35 @@ def clock_msg(t: float) -> Clock:
     return Clock(clock=time_to_msg(t))
 
 
+def clock_time(msg: Clock) -> float:
+    """Return the simulation time of a rosgraph_msgs/Clock."""
+    if type(msg) is Deferred:
+        return msg.read(clock_time)
+    return time_from_msg(msg.clock)
+
+
+def _planar_quaternion(yaw: float) -> tuple[float, float, float, float]:
+    return 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)
+
+
+def _yaw(x: float, y: float, z: float, w: float) -> float:
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
 def yaw_to_quaternion(yaw: float) -> Quaternion:
     """Return the quaternion of a rotation by ``yaw`` about z."""
-    return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+    x, y, z, w = _planar_quaternion(yaw)
+    return Quaternion(x=x, y=y, z=z, w=w)
 
 
 def quaternion_to_yaw(q: Quaternion) -> float:
     """Return the rotation about z of ``q`` (exact for planar rotations), in (-pi, pi]."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    return _yaw(q.x, q.y, q.z, q.w)
+
+
+def _wire_yaw(yaw: float) -> float:
+    # The yaw read back from yaw_to_quaternion's quaternion.
+    return _yaw(*_planar_quaternion(yaw))
 
 
 def twist_to_msg(v: float, w: float) -> Twist:
@@ -99,6 +193,8 @@ def twist_to_msg(v: float, w: float) -> Twist:
 
 def twist_from_msg(msg: Twist) -> tuple[float, float]:
     """Return ``(v, w)`` of a Twist; the other components are meaningless for a unicycle."""
+    if type(msg) is Deferred:
+        return msg.read(twist_from_msg)
     return msg.linear.x, msg.angular.z
 
 
@@ -125,6 +221,8 @@ def odometry_from_state(state: UnicycleState, stamp: float, child_frame_id: str)
 
 def state_from_odometry(msg: Odometry) -> tuple[float, UnicycleState]:
     """Return ``(stamp, state)`` of a pursuer's Odometry."""
+    if type(msg) is Deferred:
+        return msg.read(state_from_odometry)
     v, w = twist_from_msg(msg.twist.twist)
     p = msg.pose.pose.position
     state = UnicycleState(p.x, p.y, quaternion_to_yaw(msg.pose.pose.orientation), v, w)
@@ -145,6 +243,8 @@ def detection_to_msg(det: Detection) -> PoseWithCovarianceStamped:
 
 def detection_from_msg(msg: PoseWithCovarianceStamped, sensor: int) -> Detection:
     """Return the detection in ``msg``, reported by ``sensor`` (known from the topic)."""
+    if type(msg) is Deferred:
+        return msg.read(detection_from_msg, sensor)
     c = msg.pose.covariance
     p = msg.pose.pose.position
     return Detection(time_from_msg(msg.header.stamp), sensor, p.x, p.y,
@@ -166,6 +266,8 @@ def target_to_msg(target: TargetState) -> Odometry:
 
 def target_from_msg(msg: Odometry) -> TargetState:
     """Return the target state in an Odometry written by :func:`target_to_msg`."""
+    if type(msg) is Deferred:
+        return msg.read(target_from_msg)
     heading = quaternion_to_yaw(msg.pose.pose.orientation)
     speed = msg.twist.twist.linear.x
     p = msg.pose.pose.position
@@ -182,6 +284,8 @@ def capture_to_msg(capture: Capture, target: TargetState) -> Odometry:
 
 def capture_from_msg(msg: Odometry, pursuer: int) -> Capture:
     """Return the capture in ``msg``, made by ``pursuer`` (known from the topic)."""
+    if type(msg) is Deferred:
+        return msg.read(capture_from_msg, pursuer)
     t = target_from_msg(msg)
     return Capture(t.stamp, t.target_id, pursuer, t.x, t.y)
 
@@ -221,6 +325,9 @@ def path_to_msg(stamp: float, waypoints: Sequence[Sequence[float]]) -> Path:
 
 def path_from_msg(msg: Path) -> tuple[float, list[tuple[float, float]]]:
     """Return ``(stamp, waypoints)`` of a Path."""
+    if type(msg) is Deferred and msg.encoder is path_to_msg:
+        # Not kept: a list each reader owns, as each reader of a real Path gets its own.
+        return _path_round_trip(*msg.args)
     return time_from_msg(msg.header.stamp), [
         (p.pose.position.x, p.pose.position.y) for p in msg.poses]
 
@@ -255,6 +362,8 @@ def track_to_msg(track: TrackEstimate) -> Odometry:
 
 def track_from_msg(msg: Odometry) -> TrackEstimate:
     """Return the track estimate in an Odometry written by :func:`track_to_msg`."""
+    if type(msg) is Deferred:
+        return msg.read(track_from_msg)
     heading = quaternion_to_yaw(msg.pose.pose.orientation)
     speed = msg.twist.twist.linear.x
     p, c, tc = msg.pose.pose.position, msg.pose.covariance, msg.twist.covariance
@@ -277,8 +386,15 @@ def events_to_msg(events: dict[int, int]) -> Int32MultiArray:
 
 def events_from_msg(msg: Int32MultiArray) -> dict[int, int]:
     """Return {track id: event count} of an array written by :func:`events_to_msg`."""
-    data = list(msg.data)
+    data = events_data(msg)
     return {data[i]: data[i + 1] for i in range(0, len(data) - 1, 2)}
+
+
+def events_data(msg: Int32MultiArray) -> list[int]:
+    """Return the values of an Int32MultiArray."""
+    if type(msg) is Deferred:
+        return list(msg.read(events_data))
+    return list(msg.data)
 
 
 def status_to_msg(stamp: float, modes: dict[int, str], targets: dict[int, int]
@@ -297,9 +413,78 @@ def status_to_msg(stamp: float, modes: dict[int, str], targets: dict[int, int]
 
 def status_from_msg(msg: DiagnosticArray) -> tuple[float, dict[int, tuple[str, int]]]:
     """Return ``(stamp, {pursuer: (mode, target)})`` of :func:`status_to_msg`'s array."""
+    if type(msg) is Deferred:
+        return msg.read(status_from_msg)
     out = {}
     for s in msg.status:
         values = {kv.key: kv.value for kv in s.values}
         out[names.parse_indexed(s.name, names.PURSUER_PREFIX)] = (values['mode'],
                                                                   int(values['target']))
     return time_from_msg(msg.header.stamp), out
+
+
+# What a decoder reads back from what an encoder wrote, computed without the message: the
+# same operations on the same values as the encoder's setters and the decoder's reads (a
+# float field keeps the float it is given, a covariance array holds float64 and reads back
+# numpy scalars, an int32 array ints), so the values are the same to the last bit.
+
+def _odometry_round_trip(state: UnicycleState, stamp: float, _frame: str
+                         ) -> tuple[float, UnicycleState]:
+    return wire_time(stamp), UnicycleState(float(state.x), float(state.y),
+                                           _wire_yaw(state.theta), float(state.v),
+                                           float(state.w))
+
+
+def _detection_round_trip(det: Detection, sensor: int) -> Detection:
+    xx, xy, _, yy = det.covariance
+    return Detection(wire_time(det.stamp), sensor, float(det.x), float(det.y),
+                     (float(xx), float(xy), float(xy), float(yy)))
+
+
+def _target_round_trip(target: TargetState) -> TargetState:
+    heading, speed = _wire_yaw(target.heading), target.speed
+    return TargetState(names.parse_indexed(names.target_frame(target.target_id),
+                                           names.TARGET_PREFIX),
+                       wire_time(target.stamp), float(target.x), float(target.y),
+                       speed * math.cos(heading), speed * math.sin(heading))
+
+
+def _track_round_trip(track: TrackEstimate) -> TrackEstimate:
+    heading = math.atan2(track.vy, track.vx)
+    back, speed = _wire_yaw(heading), math.hypot(track.vx, track.vy)
+    xx, xy, _, yy = track.position_cov
+    bxx, bxy, byy = (np.float64(v) for v in _rotate_cov(track.velocity_cov, -heading))
+    vxx, vxy, vyy = _rotate_cov((bxx, bxy, bxy, byy), back)
+    return TrackEstimate(names.parse_indexed(names.track_frame(track.track_id),
+                                             names.TRACK_PREFIX),
+                         wire_time(track.stamp), float(track.x), float(track.y),
+                         speed * math.cos(back), speed * math.sin(back),
+                         (float(xx), float(xy), float(xy), float(yy)), (vxx, vxy, vxy, vyy))
+
+
+def _path_round_trip(stamp: float, waypoints: Sequence[Sequence[float]]
+                     ) -> tuple[float, list[tuple[float, float]]]:
+    return wire_time(stamp), [(float(x), float(y)) for x, y in waypoints]
+
+
+def _status_round_trip(stamp: float, modes: dict[int, str], targets: dict[int, int]
+                       ) -> tuple[float, dict[int, tuple[str, int]]]:
+    return wire_time(stamp), {
+        names.parse_indexed(names.pursuer_namespace(i), names.PURSUER_PREFIX):
+        (modes[i], int(str(targets[i]))) for i in sorted(modes)}
+
+
+_ROUND_TRIPS: dict[tuple[Callable, Callable], Callable] = {
+    (clock_msg, clock_time): wire_time,
+    (twist_to_msg, twist_from_msg): lambda v, w: (float(v), float(w)),
+    (odometry_from_state, state_from_odometry): _odometry_round_trip,
+    (detection_to_msg, detection_from_msg): _detection_round_trip,
+    (target_to_msg, target_from_msg): _target_round_trip,
+    (track_to_msg, track_from_msg): _track_round_trip,
+    (events_to_msg, events_data): lambda events: [
+        int(v) for tid in sorted(events) for v in (tid, events[tid])],
+    (status_to_msg, status_from_msg): _status_round_trip,
+}
+"""``(encoder, decoder) -> round trip``: what :class:`Deferred` reads without its message."""
+_DECODERS = {decoder for _, decoder in _ROUND_TRIPS} | {capture_from_msg}
+"""The decoders that take a :class:`Deferred` (through :meth:`Deferred.read`)."""

@@ -15,7 +15,14 @@ from mp_sim.stage import SimConfig, SimInputs, SimOutputs, SimStage
 class SimPorts:
     """Binds a :class:`SimStage` to its topics."""
 
-    def __init__(self, scenario: Scenario, config: SimConfig = SimConfig()):
+    def __init__(self, scenario: Scenario, config: SimConfig = SimConfig(), *,
+                 deferred: bool = False):
+        """Bind a new stage of ``scenario``.
+
+        ``deferred`` (the in-process runner): publish :class:`mp_msgs_py.conversions.Deferred`
+        messages, read without being built, instead of rclpy messages.
+        """
+        self._encode = cv.Deferred if deferred else cv.build
         self.stage = SimStage(scenario, config)
         n = len(scenario.pursuers)
         self._cmd_topics = {names.pursuer_topic(i, names.CMD_VEL): i for i in range(n)}
@@ -62,17 +69,17 @@ class SimPorts:
 
     def _publish(self, out: SimOutputs) -> Outbox:
         self.last = out
-        t = out.t
-        box: Outbox = [(names.CLOCK, cv.clock_msg(t))]
+        t, enc = out.t, self._encode
+        box: Outbox = [(names.CLOCK, enc(cv.clock_msg, t))]
         box += [(names.pursuer_topic(i, names.ODOM),
-                 cv.odometry_from_state(s, t, names.pursuer_base_frame(i)))
+                 enc(cv.odometry_from_state, s, t, names.pursuer_base_frame(i)))
                 for i, s in enumerate(out.pursuers)]
-        box += [(names.GROUND_TRUTH_TARGETS, cv.target_to_msg(s)) for s in out.targets]
-        box += [(names.pursuer_topic(d.sensor, names.DETECTIONS), cv.detection_to_msg(d))
+        box += [(names.GROUND_TRUTH_TARGETS, enc(cv.target_to_msg, s)) for s in out.targets]
+        box += [(names.pursuer_topic(d.sensor, names.DETECTIONS), enc(cv.detection_to_msg, d))
                 for d in out.detections]
-        box += [(names.TARGET_EXITS, cv.target_to_msg(s)) for s in out.exits]
-        box += [(names.pursuer_topic(c.pursuer, names.CAPTURES), cv.capture_to_msg(c, s))
+        box += [(names.TARGET_EXITS, enc(cv.target_to_msg, s)) for s in out.exits]
+        box += [(names.pursuer_topic(c.pursuer, names.CAPTURES), enc(cv.capture_to_msg, c, s))
                 for c, s in out.captures]
-        box += [(names.pursuer_topic(c.pursuer, names.COLLISIONS), cv.collision_to_msg(c))
-                for c in out.collisions]
+        box += [(names.pursuer_topic(c.pursuer, names.COLLISIONS),
+                 enc(cv.collision_to_msg, c)) for c in out.collisions]
         return box

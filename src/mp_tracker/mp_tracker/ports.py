@@ -31,7 +31,14 @@ WINDOW = 10.0
 class TrackerPorts:
     """Binds a :class:`TrackerStage` to its topics."""
 
-    def __init__(self, scenario: Scenario, config: TrackerStageConfig = TrackerStageConfig()):
+    def __init__(self, scenario: Scenario, config: TrackerStageConfig = TrackerStageConfig(),
+                 *, deferred: bool = False):
+        """Bind a new stage of ``scenario``.
+
+        ``deferred`` (the in-process runner): publish :class:`mp_msgs_py.conversions.Deferred`
+        messages, read without being built, instead of rclpy messages.
+        """
+        self._encode = cv.Deferred if deferred else cv.build
         self.stage = TrackerStage(scenario, config)
         self._sensor_of = {names.pursuer_topic(i, names.DETECTIONS): i
                            for i in range(len(scenario.pursuers))}
@@ -90,6 +97,7 @@ class TrackerPorts:
         if out is None:
             return []
         self.last = out
-        return [*((names.TRACKS_PARTIAL, cv.track_to_msg(e)) for e in out.partial),
-                *((names.TRACKS_CONFIRMED, cv.track_to_msg(e)) for e in out.confirmed),
-                (names.TRACK_EVENTS, cv.events_to_msg(out.events))]
+        enc = self._encode
+        return [*((names.TRACKS_PARTIAL, enc(cv.track_to_msg, e)) for e in out.partial),
+                *((names.TRACKS_CONFIRMED, enc(cv.track_to_msg, e)) for e in out.confirmed),
+                (names.TRACK_EVENTS, enc(cv.events_to_msg, out.events))]
