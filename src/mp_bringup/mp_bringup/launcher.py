@@ -18,6 +18,12 @@ A bag that its recorder left incomplete (killed, crashed) is repaired at the end
 Each node's executable is found as ``ros2 run`` finds it, in the ament index (a colcon or
 ROS install), else it is the node's module run by this Python (a pip install); never by
 ``PATH`` (:func:`executable_command`).
+
+With ``--nodes`` a launcher starts only part of the run (:func:`select_nodes`), so that the
+nodes of one run can be spread over several hosts: every host runs the launcher with the
+same scenario and options and its own ``--nodes``. The sim holds its first step until the
+nodes of every host are in the graph; a launcher without the sim follows it by ``/clock``
+(:class:`SimWatch`) and ends when the sim has simulated the scenario's duration and left.
 """
 
 import argparse
@@ -100,6 +106,40 @@ def node_specs(scenario: Scenario, scenario_path: str, bag: Optional[Path], lock
         **({'status_file': str(status_file)} if status_file is not None else {}),
         **params.get('sim', {})}))
     return specs
+
+
+PURSUIT_GROUP = 'pursuit'
+"""In ``--nodes``: every pursuit node of the run."""
+
+
+def select_nodes(specs: list[NodeSpec], wanted: Sequence[str]) -> list[NodeSpec]:
+    """Return the specs of ``wanted`` (this host's part of the run), in start order.
+
+    A name is a node's (``recorder``, ``tracker``, ``planner``, ``sim``, ``pursuit_<i>``) or
+    ``pursuit`` for every pursuit. The specs are those of the whole run, so that a part
+    gets the same parameters as in a run on one host (the sim still waits for every
+    controller, wherever it runs).
+
+    Raises:
+        ValueError: naming the first name that is not a node of this run.
+
+    """
+    known = [s.name for s in specs]
+    pursuits = [s.name for s in specs if s.namespace]
+    chosen: set[str] = set()
+    for name in wanted:
+        if name == PURSUIT_GROUP and pursuits:
+            chosen.update(pursuits)
+        elif name in known:
+            chosen.add(name)
+        else:
+            offered = [n for n in known if n not in pursuits] + (
+                [PURSUIT_GROUP, f'{pursuits[0]}..{pursuits[-1]}'] if pursuits else [])
+            raise ValueError(f'--nodes: no node {name!r} in this run (nodes: '
+                             f'{", ".join(offered)})')
+    if not chosen:
+        raise ValueError('--nodes: names no node')
+    return [s for s in specs if s.name in chosen]
 
 
 def node_parameters(assignments: Sequence[str]) -> dict[str, dict[str, Any]]:
@@ -328,13 +368,74 @@ def degradation(status_file: Path) -> Optional[str]:
     return '; '.join(parts) or None
 
 
+END_GRACE = 10.0
+"""Wall seconds a launcher without the sim waits, once the sim has simulated the end, for
+it to leave the graph (in lockstep it steps no more once the pursuits answered the last
+step; stopping them before that would make it time out)."""
+
+
+class SimWatch:
+    """Follows a sim that runs on another host: its time on ``/clock``, its presence.
+
+    Its own participant (a private context, in the domain of ``ROS_DOMAIN_ID``) with one
+    subscription; :meth:`poll` spins it.
+    """
+
+    def __init__(self, domain_id: Optional[int] = None):
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rosgraph_msgs.msg import Clock as ClockMsg
+
+        from mp_msgs_py import conversions as cv, names, qos
+        self.t: Optional[float] = None
+        """The last sim time received (None before the first)."""
+        self._context = Context()
+        kwargs = {} if domain_id is None else {'domain_id': domain_id}
+        rclpy.init(context=self._context, **kwargs)
+        self._node = rclpy.create_node(f'marco_polo_{os.getpid()}', context=self._context,
+                                       start_parameter_services=False)
+        self._sub = self._node.create_subscription(
+            ClockMsg, names.CLOCK, lambda msg: setattr(self, 't', cv.time_from_msg(msg.clock)),
+            qos.CLOCK)
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self._node)
+
+    @property
+    def present(self) -> bool:
+        """Whether a ``/clock`` publisher (the sim) is in the graph."""
+        return self._sub.get_publisher_count() > 0
+
+    def poll(self, timeout: float) -> None:
+        """Take what has arrived, waiting at most ``timeout`` wall seconds."""
+        self._executor.spin_once(timeout_sec=timeout)
+
+    def close(self) -> None:
+        """Leave the graph."""
+        self._executor.shutdown(timeout_sec=1.0)
+        self._node.destroy_node()
+        self._context.try_shutdown()
+
+
+def _domain(env: Mapping[str, str]) -> Optional[int]:
+    try:
+        return int(env['ROS_DOMAIN_ID'])
+    except (KeyError, ValueError):
+        return None
+
+
 def run(specs: list[NodeSpec], output: Path, out: IO[str] = sys.stdout,
-        env: Optional[dict] = None, time_limit: Optional[float] = None) -> int:
+        env: Optional[dict] = None, time_limit: Optional[float] = None,
+        end: Optional[float] = None) -> int:
     """Start ``specs``, wait for the sim to finish or a node to fail, stop them all.
 
     Returns 0 when the sim finished, 3 when it finished but its status file says the run
     was degraded, 1 when a node failed (or ``time_limit`` wall seconds passed), 130 on
-    Ctrl-C.
+    Ctrl-C. Without the sim among ``specs`` (it runs on another host), the sim is followed
+    on ``/clock`` (:class:`SimWatch`): finished once its time reached ``end`` (the
+    scenario's duration) and it left the graph, or :data:`END_GRACE` after that time; a
+    sim that leaves before (its host ended, the link is down) is reported and waited for
+    (its degradation, if any, is reported on its own host).
     """
     env = dict(os.environ if env is None else env)
     env[LAUNCHER_PID] = str(os.getpid())
@@ -348,6 +449,13 @@ def run(specs: list[NodeSpec], output: Path, out: IO[str] = sys.stdout,
         return 1
     procs: list[Process] = []
     status = 0
+    watch = None
+    if not any(spec.name == 'sim' for spec in specs):
+        if end is None:
+            raise ValueError('a run without the sim needs the sim time it ends at (end)')
+        watch = SimWatch(_domain(env))
+        out.write('marco_polo: the sim runs on another host: following it on /clock\n')
+    remote = _RemoteSim(end if end is not None else 0.0, out)
     interrupted = threading.Event()
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set())
     previous_term = signal.signal(signal.SIGTERM, lambda *_: interrupted.set())
@@ -369,6 +477,8 @@ def run(specs: list[NodeSpec], output: Path, out: IO[str] = sys.stdout,
                 out.write(f'marco_polo: the run took longer than {time_limit:g} s, stopping\n')
                 status = 1
                 break
+            if watch is not None and remote.finished(watch.t, watch.present):
+                break
             ended = [p for p in procs if p.popen.poll() is not None]
             sim = next((p for p in ended if p.spec.name == 'sim'), None)
             if sim is not None and sim.popen.returncode == 0:
@@ -389,8 +499,13 @@ def run(specs: list[NodeSpec], output: Path, out: IO[str] = sys.stdout,
                     out.write(f'    {line}\n')
                 status = 1 if code != 2 else 2
                 break
-            time.sleep(0.05)
+            if watch is not None:
+                watch.poll(0.05)
+            else:
+                time.sleep(0.05)
     finally:
+        if watch is not None:
+            watch.close()
         # Stop in reverse start order: the recorder (first started) closes its bag last.
         for p in reversed(procs):
             # The recorder takes what has already arrived before it closes the bag.
@@ -401,6 +516,36 @@ def run(specs: list[NodeSpec], output: Path, out: IO[str] = sys.stdout,
             if p.spec.name == 'recorder' and 'output' in p.spec.params:
                 repair_if_needed(Path(p.spec.params['output']), p.popen.returncode, out)
     return status
+
+
+class _RemoteSim:
+    """What the launcher says of a sim on another host, and when that sim has finished."""
+
+    def __init__(self, end: float, out: IO[str]):
+        self.end = end
+        self._out = out
+        self._was_present = False
+        self._end_seen: Optional[float] = None
+
+    def finished(self, t: Optional[float], present: bool) -> bool:
+        """Return whether the sim has finished, by its time ``t`` and its ``present``."""
+        now = time.monotonic()
+        if present != self._was_present and (t is None or t < self.end - 1e-6):
+            shown = 'before its first step' if t is None else f'at t = {t:.2f} s'
+            self._out.write(
+                f'marco_polo: the sim is in the graph ({shown})\n' if present else
+                f'marco_polo: the sim left the graph {shown} before the end '
+                f'({self.end:g} s): its host stopped or the link is down; waiting for it\n')
+        self._was_present = present
+        if t is None or t < self.end - 1e-6:
+            return False
+        if self._end_seen is None:
+            self._end_seen = now
+        if not present or now - self._end_seen > END_GRACE:
+            self._out.write(f'marco_polo: the sim (on another host) simulated the end '
+                            f'(t = {t:.2f} s)\n')
+            return True
+        return False
 
 
 def repair_if_needed(bag: Path, code: Optional[int], out: IO[str]) -> None:
@@ -449,12 +594,21 @@ def build_parser() -> argparse.ArgumentParser:
                         help='run the simulator (and recorder) alone: the robots stand still')
     parser.add_argument('--time-limit', type=float, default=None,
                         help='wall seconds after which the run is stopped as failed')
+    parser.add_argument('--nodes', default=None, metavar='NODE[,NODE...]',
+                        help='start only these nodes, the part of the run on this host '
+                        '(recorder, sim, tracker, planner, pursuit = every pursuit, or '
+                        'pursuit_<i>); the other hosts run the rest with the same scenario '
+                        'and options (default: every node)')
     return parser
 
 
 def main(argv: Optional[list[str]] = None) -> int:
     """Run a scenario end to end."""
     args = build_parser().parse_args(argv)
+    if args.nodes is not None and args.in_process:
+        print('marco_polo: error: --nodes starts node processes; --in-process has none',
+              file=sys.stderr)
+        return 2
     if args.real_time_factor is not None:
         args.param.append(f'sim.real_time_factor={args.real_time_factor!r}')
     try:
@@ -465,6 +619,21 @@ def main(argv: Optional[list[str]] = None) -> int:
         return 2
     try:
         output = args.output or default_output(scenario.name)
+    except OSError as exc:
+        print(f'marco_polo: error: {exc}', file=sys.stderr)
+        return 2
+    bag = output / 'bag' if args.record else None
+    specs = node_specs(scenario, scenario.source, bag, args.lockstep, args.sim_only, params,
+                       status_file=output / SIM_STATUS)
+    part = ''
+    if args.nodes is not None:
+        try:
+            specs = select_nodes(specs, [n.strip() for n in args.nodes.split(',') if n.strip()])
+        except ValueError as exc:
+            print(f'marco_polo: error: {exc}', file=sys.stderr)
+            return 2
+        part = " (this host's part of the run: --nodes)"
+    try:
         prepare_output(output)
     except (FileExistsError, OSError) as exc:
         print(f'marco_polo: error: {exc}', file=sys.stderr)
@@ -482,12 +651,9 @@ def main(argv: Optional[list[str]] = None) -> int:
         print(report.text)
         print('marco_polo: run completed (exit 0)')
         return 0
-    bag = output / 'bag' if args.record else None
-    specs = node_specs(scenario, scenario.source, bag, args.lockstep, args.sim_only, params,
-                       status_file=output / SIM_STATUS)
-    print(f'marco_polo: {scenario.name}: {", ".join(s.name for s in specs)} -> {output}')
-    status = run(specs, output, time_limit=args.time_limit)
-    if status in (0, DEGRADED) and bag is not None:
+    print(f'marco_polo: {scenario.name}: {", ".join(s.name for s in specs)} -> {output}{part}')
+    status = run(specs, output, time_limit=args.time_limit, end=scenario.duration)
+    if status in (0, DEGRADED) and any(s.name == 'recorder' for s in specs):
         from mp_bringup.report import write_report
         report = write_report(scenario, bag, output, args.animation)
         print(report.text)
