@@ -169,3 +169,23 @@ def target_id(value: int) -> int:
     if value < -1:
         raise MessageError(f'target: {value} is neither a track id nor -1')
     return value
+
+
+class Latest:
+    """The newest stamp taken per source: an older message (late or reordered) is stale.
+
+    A state (a pose, a track estimate, a plan) must never be rolled back by a message that
+    overtook nothing but arrived late: a stage keeps the newest it has. Equal stamps are a
+    repeat (harmless for a state) unless ``strict`` (a plan re-sent would restart it).
+    """
+
+    def __init__(self) -> None:
+        self._stamps: dict = {}
+
+    def check(self, key: object, what: str, t: float, strict: bool = False) -> None:
+        """Raise :class:`MessageError` if ``t`` is older than the newest taken for ``key``."""
+        last = self._stamps.get(key)
+        if last is not None and (t < last or strict and t == last):
+            raise MessageError(f'{what} stamped {t:.3f} s, not newer than the latest taken '
+                               f'({last:.3f} s): late or reordered')
+        self._stamps[key] = t
