@@ -17,6 +17,7 @@ from nav_msgs.msg import Odometry, Path
 from std_msgs.msg import Int32, Int32MultiArray, String
 
 from mp_msgs_py import conversions as cv, names, qos, validation
+from mp_msgs_py.domain import TrackEstimate, UnicycleState
 from mp_msgs_py.ports import Outbox, Topic
 from mp_msgs_py.scenario import Scenario
 from mp_planner.coordinator import Decision
@@ -26,7 +27,14 @@ from mp_planner.stage import PlannerConfig, PlannerInputs, PlannerStage
 class PlannerPorts:
     """Binds a :class:`PlannerStage` to its topics."""
 
-    def __init__(self, scenario: Scenario, config: PlannerConfig = PlannerConfig()):
+    def __init__(self, scenario: Scenario, config: PlannerConfig = PlannerConfig(), *,
+                 deferred: bool = False):
+        """Bind a new stage of ``scenario``.
+
+        ``deferred`` (the in-process runner): publish :class:`mp_msgs_py.conversions.Deferred`
+        messages, read without being built, instead of rclpy messages.
+        """
+        self._encode = cv.Deferred if deferred else cv.build
         self.stage = PlannerStage(scenario, config)
         n = len(scenario.pursuers)
         self._n = n
@@ -56,16 +64,17 @@ class PlannerPorts:
         """Take a pose, a capture, a track estimate or the event counts, if usable."""
         try:
             if topic in self._odom:
-                stamp, pose = validation.odometry(*cv.state_from_odometry(msg))
+                stamp, pose = cv.read(msg, _odometry)
                 self._latest.check(topic, 'odometry', stamp)
                 self._inputs.poses[self._odom[topic]] = pose
             elif topic in self._captures:
                 self._inputs.captures.append(validation.capture(
                     cv.capture_from_msg(msg, self._captures[topic])))
             elif topic == names.TRACK_EVENTS:
-                self._inputs.events = validation.events(cv.events_from_msg(msg), msg.data)
+                self._inputs.events = validation.events(cv.events_from_msg(msg),
+                                                        cv.events_data(msg))
             else:
-                track = validation.track(cv.track_from_msg(msg))
+                track = cv.read(msg, _track)
                 self._latest.check(track.track_id, f'track_{track.track_id}', track.stamp)
                 self._inputs.tracks.append((track, topic == names.TRACKS_CONFIRMED))
         except ValueError as exc:  # a check, or a malformed id (child_frame_id)
@@ -78,7 +87,7 @@ class PlannerPorts:
                   for i in range(self._n)),
                 *((names.pursuer_topic(i, names.TARGET), Int32(data=c.targets[i]))
                   for i in range(self._n)),
-                (names.PLANNER_STATUS, cv.status_to_msg(t, c.modes, c.targets))]
+                (names.PLANNER_STATUS, self._encode(cv.status_to_msg, t, c.modes, c.targets))]
 
     def step(self, t: float) -> Outbox:
         """Replan if due at ``t``; return the plans, changed modes and targets, the status."""
@@ -91,13 +100,27 @@ class PlannerPorts:
         for i, mode in decision.modes.items():
             if i in decision.plans:
                 box.append((names.pursuer_topic(i, names.PLAN),
-                            cv.path_to_msg(decision.t, decision.plans[i])))
+                            self._encode(cv.path_to_msg, decision.t, decision.plans[i])))
             target = decision.targets[i]
             if mode != self._published[i][0]:
                 box.append((names.pursuer_topic(i, names.MODE), String(data=mode)))
             if target != self._published[i][1]:
                 box.append((names.pursuer_topic(i, names.TARGET), Int32(data=target)))
             self._published[i] = (mode, target)
-        box.append((names.PLANNER_STATUS, cv.status_to_msg(decision.t, decision.modes,
-                                                           decision.targets)))
+        box.append((names.PLANNER_STATUS, self._encode(cv.status_to_msg, decision.t,
+                                                       decision.modes, decision.targets)))
         return box
+
+
+# Decoded and checked: pure functions of a message, so the runner's Deferred messages
+# compute each once for all their readers (mp_msgs_py.conversions.read).
+def _odometry(msg: Odometry) -> tuple[float, UnicycleState]:
+    return validation.odometry(*cv.state_from_odometry(msg))
+
+
+def _pose(msg: Odometry) -> UnicycleState:
+    return _odometry(msg)[1]
+
+
+def _track(msg: Odometry) -> TrackEstimate:
+    return validation.track(cv.track_from_msg(msg))

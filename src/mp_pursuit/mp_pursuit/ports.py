@@ -16,6 +16,7 @@ from nav_msgs.msg import Odometry, Path
 from std_msgs.msg import Int32
 
 from mp_msgs_py import conversions as cv, names, qos, validation
+from mp_msgs_py.domain import TrackEstimate, UnicycleState
 from mp_msgs_py.ports import Outbox, Topic
 from mp_msgs_py.scenario import Scenario
 from mp_pursuit.pursuer import Command, PursuitConfig
@@ -25,7 +26,14 @@ from mp_pursuit.stage import PursuitInputs, PursuitStage
 class PursuitPorts:
     """Binds the :class:`PursuitStage` of pursuer ``index`` to its topics."""
 
-    def __init__(self, scenario: Scenario, index: int, config: PursuitConfig = PursuitConfig()):
+    def __init__(self, scenario: Scenario, index: int, config: PursuitConfig = PursuitConfig(),
+                 *, deferred: bool = False):
+        """Bind a new stage of pursuer ``index`` of ``scenario``.
+
+        ``deferred`` (the in-process runner): publish :class:`mp_msgs_py.conversions.Deferred`
+        messages, read without being built, instead of rclpy messages.
+        """
+        self._encode = cv.Deferred if deferred else cv.build
         self.stage = PursuitStage(scenario, index, config)
         own = names.pursuer_topic
         self.odom_topic = own(index, names.ODOM)
@@ -57,11 +65,11 @@ class PursuitPorts:
         """Take odometry (own or another robot's), a plan, a target or a track, if usable."""
         try:
             if topic == self.odom_topic:
-                odom = validation.odometry(*cv.state_from_odometry(msg))
+                odom = cv.read(msg, _odometry)
                 self._latest.check(topic, 'odometry', odom[0])
                 self._inputs.odom = odom
             elif topic in self._others:
-                stamp, pose = validation.odometry(*cv.state_from_odometry(msg))
+                stamp, pose = cv.read(msg, _odometry)
                 self._latest.check(topic, 'odometry', stamp)
                 self._inputs.others[self._others[topic]] = pose
             elif topic == self._plan:
@@ -71,7 +79,7 @@ class PursuitPorts:
             elif topic == self._target:
                 self._inputs.target = validation.target_id(msg.data)
             else:
-                track = validation.track(cv.track_from_msg(msg))
+                track = cv.read(msg, _track)
                 self._latest.check(track.track_id, f'track_{track.track_id}', track.stamp)
                 self._inputs.tracks.append(track)
         except ValueError as exc:  # a check, or a malformed id (child_frame_id)
@@ -93,9 +101,10 @@ class PursuitPorts:
         box: Outbox = []
         if not cmd.stopped and cmd.intercept is not None:
             x, y, path = cmd.intercept
-            box += [(self._point, _point(t, x, y)), (self._path, cv.path_to_msg(t, path))]
+            box += [(self._point, self._encode(_point, t, x, y)),
+                    (self._path, self._encode(cv.path_to_msg, t, path))]
         v, w = (0.0, 0.0) if cmd.stopped else (cmd.v, cmd.w)
-        box.append((self.cmd_topic, cv.twist_to_msg(v, w)))
+        box.append((self.cmd_topic, self._encode(cv.twist_to_msg, v, w)))
         return box
 
 
@@ -117,3 +126,17 @@ def _point(stamp: float, x: float, y: float) -> PointStamped:
     msg.header.frame_id = names.MAP_FRAME
     msg.point.x, msg.point.y = float(x), float(y)
     return msg
+
+
+# Decoded and checked: pure functions of a message, so the runner's Deferred messages
+# compute each once for all their readers (mp_msgs_py.conversions.read).
+def _odometry(msg: Odometry) -> tuple[float, UnicycleState]:
+    return validation.odometry(*cv.state_from_odometry(msg))
+
+
+def _pose(msg: Odometry) -> UnicycleState:
+    return _odometry(msg)[1]
+
+
+def _track(msg: Odometry) -> TrackEstimate:
+    return validation.track(cv.track_from_msg(msg))
