@@ -36,3 +36,25 @@ def test_cache_keeps_the_last_used_entries():
     for key in ('a', 'b', 'a', 'c', 'a', 'b'):
         assert cache.get(key, lambda key=key: make(key)) == key
     assert made == ['a', 'b', 'c', 'b']  # 'b' was evicted by 'c', 'a' kept by its use
+
+
+def test_the_sensors_entry_follows_the_pursuers():
+    # One cache over pursuers that move between calls (replans): every plan equals a fresh
+    # one, and the sensors' coverage is computed once per set of positions.
+    sc = load_scenario('paper')
+    free = free_space(sc.boundary, sc.obstacles, sc.pursuers[0].platform_radius)
+    boundary = np.asarray(sc.boundary)
+    tracks = [TrackHypothesis(0, ((0.0, 3.0), (10.0, 6.0)), 0.1)]
+    cache, made = CellCache(), []
+    sensors = cache.sensors
+    cache.sensors = lambda key, make: sensors(key, lambda: made.append(key) or make())
+    for step in range(3):
+        pursuers = [PursuerState(p.x + 0.2 * step, p.y, p.sensor_radius) for p in sc.pursuers]
+        for i in range(len(pursuers)):
+            cached = plan_detection(boundary, free, pursuers, tracks, sc.k_coverage,
+                                    Weights(), movable=[i], cache=cache)
+            fresh = plan_detection(boundary, free, pursuers, tracks, sc.k_coverage,
+                                   Weights(), movable=[i])
+            assert [(p.channel, p.waypoints) for p in cached] == \
+                [(p.channel, p.waypoints) for p in fresh]
+    assert len(made) == 3

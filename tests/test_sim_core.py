@@ -12,6 +12,7 @@ from shapely.geometry import LineString, Point, Polygon
 from mp_msgs_py.domain import wrap_angle
 from mp_msgs_py.scenario import load_scenario, RandomTargets, ScriptedTarget, Sensing
 from mp_msgs_py.workspace import exit_time, perimeter_points
+from mp_sim.collision import CollisionChecker, overlaps, pursuer_hits
 from mp_sim.evaders import draw_entries, Evader, scenario_evaders
 from mp_sim.kinematics import integrate_unicycle, saturate
 from mp_sim.sensing import CLUTTER, sense
@@ -279,3 +280,25 @@ def test_same_seed_same_run_other_seed_other_noise():
 def test_evader_position_is_linear():
     e = Evader(0, 2.0, 0.0, 1.0, 0.5, 0.25, 10.0)
     assert e.at(4.0) == (1.0, 1.5)
+
+
+def test_the_batched_collision_checks_are_the_disc_by_disc_ones():
+    # The world checks every pursuer at once; each answer must be the one-disc check's,
+    # near and across every edge (points on a grid through the obstacles and the boundary).
+    sc = load_scenario('paper')
+    checker = CollisionChecker(sc.boundary, sc.obstacles)
+    rng = np.random.default_rng(3)
+    xs, ys = np.meshgrid(np.linspace(-0.3, 10.3, 60), np.linspace(-0.3, 10.3, 60))
+    x, y = xs.ravel(), ys.ravel()
+    radii = rng.uniform(0.05, 0.6, len(x))
+    got = checker.static_hits(x, y, radii)
+    want = [checker.static_hit(a, b, r) for a, b, r in zip(x, y, radii)]
+    assert got == want
+    assert {'boundary', None} < set(want) and len({w for w in want if w}) == 5
+    for _ in range(50):
+        xy = rng.uniform(0.0, 3.0, (6, 2))
+        r = rng.uniform(0.1, 0.6, 6)
+        pairs = overlaps(xy, r)
+        for i in range(6):
+            hits = np.flatnonzero(pairs[i])
+            assert (int(hits[0]) if len(hits) else None) == pursuer_hits(xy, r, i)

@@ -591,20 +591,28 @@ def _measure_with_one_more(lo: np.ndarray, hi: np.ndarray, k: int, a: np.ndarray
     return base[None, :] + np.where(b > a, f(b) - f(a), 0.0)
 
 
+def coverage_now(rule: PerimeterRule, lo: np.ndarray, hi: np.ndarray, k: int) -> float:
+    """Return P_S^k on ``rule`` of the sensors whose intervals are ``lo, hi`` (nodes, n)."""
+    return float(rule.weights @ covered_measure(lo, hi, k) / np.pi)
+
+
 def gains_from_intervals(rule: PerimeterRule, lo: np.ndarray, hi: np.ndarray, k: int,
-                         index: int, cand_lo: np.ndarray, cand_hi: np.ndarray) -> np.ndarray:
+                         index: int, cand_lo: np.ndarray, cand_hi: np.ndarray, *,
+                         now: float | None = None) -> np.ndarray:
     """Return the coverage gains of moving sensor ``index`` to each candidate, on ``rule``.
 
     ``lo, hi`` (nodes, n) are the current sensors' intervals, ``cand_lo, cand_hi``
     (nodes, candidates) the candidate positions' (with sensor ``index``'s radius), all from
     :func:`heading_intervals` on ``rule``: callers that move several sensors over the same
     candidates compute each set once. This is the plain rule, without the circles'
-    crossings (see :func:`exact_gains` for the gains on the rule that has them).
+    crossings (see :func:`exact_gains` for the gains on the rule that has them). ``now``,
+    :func:`coverage_now` of ``lo, hi``, may be given by callers that keep it.
     """
     n = lo.shape[1]
     if n < k or not cand_lo.shape[1]:
         return np.zeros(cand_lo.shape[1])
-    now = float(rule.weights @ covered_measure(lo, hi, k) / np.pi)
+    if now is None:
+        now = coverage_now(rule, lo, hi, k)
     others = [i for i in range(n) if i != index]
     measure = _measure_with_one_more(lo[:, others], hi[:, others], k, cand_lo.T, cand_hi.T)
     return measure @ rule.weights / np.pi - now

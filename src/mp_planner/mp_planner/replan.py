@@ -16,7 +16,12 @@ from shapely.geometry.base import BaseGeometry
 
 from mp_msgs_py.hypothesis import TrackHypothesis  # noqa: F401 (the planner's input type)
 from mp_planner.channel import best_channel, Channel, channel_waypoints, smooth_waypoints, Weights
-from mp_planner.coverage import gains_from_intervals, heading_intervals, perimeter_rule
+from mp_planner.coverage import (
+    coverage_now,
+    gains_from_intervals,
+    heading_intervals,
+    perimeter_rule,
+)
 from mp_planner.cspace import hypothesis_c_target
 from mp_planner.decomposition import decompose, Decomposition
 
@@ -51,6 +56,17 @@ class CellCache:
         self._size = size
         self._entries: OrderedDict = OrderedDict()
         self.hits = self.misses = 0
+        self._sensors: tuple = (None, None)
+
+    def sensors(self, key, make):
+        """Return the sensors' intervals and coverage for ``key``, made by ``make()`` if new.
+
+        One entry: the plans of one replan (one call per pursuer planned) share the
+        sensors' positions, which change from a replan to the next.
+        """
+        if self._sensors[0] != key:
+            self._sensors = (key, make())
+        return self._sensors[1]
 
     def get(self, key, make):
         """Return the entry for ``key``, made by ``make()`` when absent."""
@@ -81,7 +97,11 @@ def plan_detection(boundary: np.ndarray, free: BaseGeometry,
     centres = np.array([(p.x, p.y) for p in pursuers], dtype=float).reshape(-1, 2)
     radii = np.array([p.sensor_radius for p in pursuers], dtype=float)
     rule = perimeter_rule(boundary, panels_per_metre)
-    lo, hi = heading_intervals(boundary, rule, centres, radii)
+
+    def sensors():
+        lo, hi = heading_intervals(boundary, rule, centres, radii)
+        return lo, hi, coverage_now(rule, lo, hi, k)
+    lo, hi, now = cache.sensors((tuple(pursuers), k, panels_per_metre), sensors)
     per_radius: dict[float, tuple] = {}
     plans = []
     for i in movable:
@@ -97,7 +117,7 @@ def plan_detection(boundary: np.ndarray, free: BaseGeometry,
         start = d.locate(centres[i, 0], centres[i, 1], tolerance=0.5)
         if start is None:
             continue  # not in the free space (in collision): nothing to plan from
-        gains = gains_from_intervals(rule, lo, hi, k, i, c_lo, c_hi)
+        gains = gains_from_intervals(rule, lo, hi, k, i, c_lo, c_hi, now=now)
         gain = {c.index: float(g) for c, g in zip(d.cells, gains)}
         observe = {c.index: frozenset(tracks[j].track_id for j in c.label) for c in d.cells}
         channel = best_channel(d.graph, start, tuple(centres[i]), gain, observe, weights)

@@ -28,6 +28,33 @@ class CollisionChecker:
                 return f'obstacle_{j}'
         return None
 
+    def static_hits(self, x: np.ndarray, y: np.ndarray, radii: np.ndarray
+                    ) -> list[Optional[str]]:
+        """Return :meth:`static_hit` of every disc (GEOS's same predicates, in one call each)."""
+        p = shapely.points(x, y)
+        off = ~shapely.contains(self._region, p) | (shapely.distance(self._boundary, p) < radii)
+        near = np.array([shapely.distance(obs, p) for obs in self._obstacles]
+                        ).reshape(-1, len(p)) < radii
+        out: list[Optional[str]] = []
+        for i in range(len(p)):
+            if off[i]:
+                out.append('boundary')
+            else:
+                hit = np.flatnonzero(near[:, i])
+                out.append(f'obstacle_{hit[0]}' if len(hit) else None)
+        return out
+
+
+def overlaps(xy: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """Return, for every pair of pursuers, whether their platform discs overlap (n, n).
+
+    Row i is what :func:`pursuer_hits` computes for pursuer i (the same operations).
+    """
+    d = np.hypot(*(xy[None, :, :] - xy[:, None, :]).transpose(2, 0, 1))
+    out = d < radii[None, :] + radii[:, None]
+    np.fill_diagonal(out, False)
+    return out
+
 
 def pursuer_hits(xy: np.ndarray, radii: np.ndarray, index: int) -> Optional[int]:
     """Return the first other pursuer whose platform disc overlaps ``index``'s, or None."""

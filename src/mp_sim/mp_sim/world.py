@@ -12,7 +12,7 @@ import numpy as np
 
 from mp_msgs_py.domain import Capture, Collision, TargetState, UnicycleState
 from mp_msgs_py.scenario import Scenario
-from mp_sim.collision import CollisionChecker, pursuer_hits
+from mp_sim.collision import CollisionChecker, overlaps, pursuer_hits
 from mp_sim.evaders import Evader, scenario_evaders
 from mp_sim.kinematics import integrate_unicycle, saturate
 from mp_sim.sensing import LabelledDetection, sense
@@ -111,10 +111,17 @@ class World:
     def _move_pursuers(self, nx: np.ndarray, ny: np.ndarray, nth: np.ndarray, v: np.ndarray,
                        w: np.ndarray, ev: StepEvents) -> None:
         new_xy = np.stack([nx, ny], axis=1)
+        static = self._checker.static_hits(nx, ny, self.platform_radius)
+        # Valid until a pursuer is held back (new_xy changes): then pair by pair again.
+        pairs: Optional[np.ndarray] = overlaps(new_xy, self.platform_radius)
         for i in range(len(nx)):
-            other = self._checker.static_hit(nx[i], ny[i], self.platform_radius[i])
+            other = static[i]
             if other is None:
-                j = pursuer_hits(new_xy, self.platform_radius, i)
+                if pairs is not None:
+                    hits = np.flatnonzero(pairs[i])
+                    j = int(hits[0]) if len(hits) else None
+                else:
+                    j = pursuer_hits(new_xy, self.platform_radius, i)
                 other = None if j is None else f'pursuer_{j}'
             if other is None:
                 self._contact[i] = False
@@ -124,6 +131,7 @@ class World:
                 continue
             # The platform would touch something: it stops where it is.
             new_xy[i] = (self.x[i], self.y[i])
+            pairs = None
             self.v[i] = self.w[i] = 0.0
             if not self._contact[i]:
                 ev.collisions.append(Collision(ev.t, i, other, float(self.x[i]),
