@@ -61,7 +61,8 @@ def test_a_bag_file_cut_at_any_byte_is_repaired_to_its_complete_chunks(tmp_path)
             ends.append(((bag / 'bag.mcap').stat().st_size, i + 1))
     data = (bag / 'bag.mcap').read_bytes()  # never closed: as a SIGKILL leaves it
     rng = random.Random(5)
-    for n, cut in enumerate([len(data), *rng.sample(range(len(data)), 12)]):
+    # Cuts inside the magic too (0 to 8 bytes: killed before the header reached the disk).
+    for n, cut in enumerate([len(data), *range(9), *rng.sample(range(len(data)), 12)]):
         folder = tmp_path / f'cut_{n}'
         folder.mkdir()
         (folder / f'cut_{n}.mcap').write_bytes(data[:cut])
@@ -76,6 +77,17 @@ def test_a_bag_file_cut_at_any_byte_is_repaired_to_its_complete_chunks(tmp_path)
         assert got == [str(i) for i in range(expected)]
         assert [m.frame_id for _, m in mcap_messages(folder)] == got
     assert repair_bag(tmp_path / 'cut_0').repaired is False  # complete now: left alone
+
+
+def test_a_bag_is_an_mcap_file_on_disk_from_its_opening(tmp_path):
+    BagWriter(tmp_path / 'bag')  # never written to, never closed: as a kill at once leaves it
+    assert (tmp_path / 'bag' / 'bag.mcap').read_bytes()[:8] == b'\x89MCAP0\r\n'
+    report = repair_bag(tmp_path / 'bag')
+    assert report.repaired and report.messages == 0 and is_complete(tmp_path / 'bag')
+    (tmp_path / 'junk').mkdir()
+    (tmp_path / 'junk' / 'junk.mcap').write_bytes(b'not an mcap file at all')
+    with pytest.raises(ValueError, match='not an MCAP file'):
+        repair_bag(tmp_path / 'junk')
 
 
 class Publisher:
@@ -129,7 +141,7 @@ def test_a_recorder_killed_at_random_moments_leaves_bags_that_repair(ros_context
     try:
         assert spin_until(executor, lambda: publisher.pub.get_subscription_count() == KILLS,
                           60.0), 'the recorders never all subscribed'
-        start = time.monotonic()
+        start, subscribed = time.monotonic(), time.time()
         for k, at in sorted(enumerate(rng.uniform(0.3, 4.0) for _ in bags),
                             key=lambda item: item[1]):
             time.sleep(max(0.0, start + at - time.monotonic()))
@@ -154,13 +166,17 @@ def test_a_recorder_killed_at_random_moments_leaves_bags_that_repair(ros_context
             collections.Counter(t for t, _ in by_mcap)
         seqs = [int(m.frame_id) for t, m in by_rosbags if t == topic]
         assert seqs == [int(m.frame_id) for t, m in by_mcap if t == topic]
-        assert seqs, f'kill {k}: nothing recovered'
-        # Every message from the first recorded one on, published up to MARGIN before the
-        # kill, is there, in order and without a gap.
-        want = [n for n, at in publisher.sent if seqs[0] <= n and at <= t_kill - MARGIN]
-        assert seqs[:len(want)] == want, f'kill {k}: missing messages'
-        newest = max(stamp(m) for t, m in by_rosbags if t == topic)
+        # Every message published once all recorders were subscribed, up to MARGIN before
+        # the kill, is there, in order and without a gap (a kill within MARGIN of the
+        # subscription may leave nothing: then an empty, complete bag).
+        want = [n for n, at in publisher.sent if subscribed <= at <= t_kill - MARGIN]
+        assert seqs == sorted(seqs) and seqs == list(range(seqs[0], seqs[0] + len(seqs))) \
+            if seqs else not want, f'kill {k}: a gap or nothing recovered ({want[:3]}...)'
+        assert set(want) <= set(seqs), f'kill {k}: missing messages'
+        newest = max((stamp(m) for t, m in by_rosbags if t == topic), default=subscribed)
         lost.append(t_kill - newest)
+        if not seqs:
+            continue
         # The metadata rebuilt as a recording's: the topic's type, QoS and type hash.
         info = yaml.safe_load((bag / 'metadata.yaml').read_text())[
             'rosbag2_bagfile_information']

@@ -82,6 +82,9 @@ class _McapStorage(McapWriter):
 
     def __init__(self, path: Path, compression) -> None:
         super().__init__(path, compression)
+        # The magic and header to the kernel at once: a recorder killed before its first
+        # chunk leaves an MCAP file (with no message), not an empty file.
+        self.bio.flush()
         self.chunk_opened: Optional[float] = None
         """When (monotonic) the pending chunk got its first message; None: it has none."""
 
@@ -301,14 +304,17 @@ def repair_bag(bag: Path, force: bool = False) -> RepairReport:
     if not force and is_complete(bag):
         return RepairReport(bag, False, 0, 0, 0, 0)
     data = memoryview(source.read_bytes())
-    if bytes(data[:8]) != MCAP_MAGIC:
+    head = bytes(data[:8])
+    # Shorter than the magic but a start of it: killed before the header reached the disk,
+    # so a bag that holds nothing (repaired as an empty bag).
+    if head != MCAP_MAGIC and not (len(head) < 8 and MCAP_MAGIC.startswith(head)):
         raise ValueError(f'{source}: not an MCAP file (no magic)')
     tmp_root = Path(tempfile.mkdtemp(prefix='.reindex-', dir=bag.parent))
     try:
         writer = BagWriter(tmp_root / bag.name)
         schemas: dict[int, str] = {}
         topics: dict[int, str] = {}
-        count, end_ns, good = 0, 0, 8
+        count, end_ns, good = 0, 0, min(8, len(data))
 
         def take(op: int, body: memoryview) -> None:
             nonlocal count, end_ns
