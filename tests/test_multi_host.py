@@ -1,0 +1,248 @@
+"""More than one machine: the run's nodes on two hosts (network namespaces), the link cut.
+
+Two network namespaces joined by a veth pair stand for two hosts: "host A" runs the sim,
+the recorder and the tracker, "host B" the planner and the five pursuits, each part started
+by its own launcher (``--nodes``) with the same scenario and options. DDS finds the other
+host by multicast (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``) over the veth, and only over
+UDP (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``): the namespaces share ``/dev/shm``, which Fast
+DDS would otherwise use between them, as it never can between real hosts.
+
+The run is in lockstep, so a cut link stalls the chain: the sim waits for the pursuits'
+answers and takes no step, so the robots stop where they are (the simulated world is
+frozen; ``lockstep_timeout`` is set beyond the cut, so that the sim never steps without
+the answers). After the link is back, DDS resends what was lost (every topic is
+reliable) and the run goes on. Watched from host A (a probe on ``/clock``) and read from
+the bag: no step while the link was down, steps again after, and the same run as the
+in-process runner's (both targets captured, the same trajectories).
+
+Needs root (``ip netns``); skipped otherwise, with the reason. Addresses are the test's
+own, inside its namespaces only; the namespaces (and so the link) are deleted at the end.
+"""
+
+import itertools
+import os
+from pathlib import Path
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+from conftest import BIN, next_domain, subprocess_env
+import numpy as np
+import pytest
+import yaml
+
+from mp_bringup.run_data import load_run
+from mp_bringup.runner import run_in_process
+from mp_msgs_py.scenario import load_scenario, scenario_path
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+DURATION = 55.0
+"""Simulated seconds of the default scenario kept: both captures (46.1 s, 50.85 s) are in."""
+CUT_AT = 30.0
+"""Sim time after which the link is cut (pursuers are already moving)."""
+CUT_FOR = 4.0
+"""Wall seconds the link stays down."""
+ADDRESSES = ('10.231.0.1', '10.231.0.2')
+"""Host A's and host B's, on the veth inside the namespaces (nothing else has them)."""
+_names = itertools.count()
+
+PROBE = """
+import sys, time
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rosgraph_msgs.msg import Clock
+from mp_msgs_py import conversions as cv, names, qos
+ctx = Context()
+rclpy.init(context=ctx)
+node = rclpy.create_node('clock_probe', context=ctx, start_parameter_services=False)
+out = open(sys.argv[1], 'w', buffering=1)
+node.create_subscription(Clock, names.CLOCK, lambda m: out.write(
+    f'{time.monotonic():.4f} {cv.time_from_msg(m.clock):.4f}\\n'), qos.CLOCK)
+executor = SingleThreadedExecutor(context=ctx)
+executor.add_node(node)
+deadline = time.monotonic() + float(sys.argv[2])
+while time.monotonic() < deadline:
+    executor.spin_once(timeout_sec=0.05)
+"""
+"""Host A's view of the sim's progress: each ``/clock`` with the wall time it came."""
+
+
+def ip(*args: str) -> None:
+    subprocess.run(['ip', *args], check=True, capture_output=True, timeout=10)
+
+
+def netns_unavailable() -> str:
+    if os.geteuid() != 0:
+        return 'needs root to create network namespaces (ip netns add)'
+    if shutil.which('ip') is None:
+        return 'needs iproute2 (ip)'
+    probe = f'mpchk{os.getpid()}'
+    try:
+        ip('netns', 'add', probe)
+    except (subprocess.CalledProcessError, subprocess.TimeoutExpired) as exc:
+        return f'network namespaces unavailable: {exc}'
+    ip('netns', 'del', probe)
+    return ''
+
+
+class Hosts:
+    """Two network namespaces joined by a veth pair: host A and host B."""
+
+    def __init__(self):
+        n = next(_names)
+        self.a, self.b = f'mpa{os.getpid()}x{n}', f'mpb{os.getpid()}x{n}'
+        self.dev_a, self.dev_b = 'mp0', 'mp1'
+        ip('netns', 'add', self.a)
+        ip('netns', 'add', self.b)
+        # Created straight inside the namespaces: no interface of the machine is touched.
+        ip('link', 'add', self.dev_a, 'netns', self.a, 'type', 'veth', 'peer', 'name',
+           self.dev_b, 'netns', self.b)
+        for ns, dev, address in ((self.a, self.dev_a, ADDRESSES[0]),
+                                 (self.b, self.dev_b, ADDRESSES[1])):
+            ip('-n', ns, 'link', 'set', 'lo', 'up')
+            ip('-n', ns, 'addr', 'add', f'{address}/24', 'dev', dev)
+            ip('-n', ns, 'link', 'set', dev, 'up', 'multicast', 'on')
+            self.route(ns, dev)
+
+    @staticmethod
+    def route(ns: str, dev: str) -> None:
+        # DDS discovery is multicast; a namespace has no default route to send it by.
+        ip('-n', ns, 'route', 'replace', '224.0.0.0/4', 'dev', dev)
+
+    def cut(self) -> None:
+        ip('-n', self.a, 'link', 'set', self.dev_a, 'down')
+
+    def restore(self) -> None:
+        ip('-n', self.a, 'link', 'set', self.dev_a, 'up')
+        self.route(self.a, self.dev_a)  # the kernel dropped it with the link
+
+    def popen(self, ns: str, cmd: list[str], env: dict, log: Path) -> subprocess.Popen:
+        with open(log, 'w') as f:
+            return subprocess.Popen(['ip', 'netns', 'exec', ns, *cmd], env=env, stdout=f,
+                                    stderr=subprocess.STDOUT, start_new_session=True)
+
+    def delete(self) -> None:
+        for ns in (self.a, self.b):
+            # Anything still running in them was started by this test.
+            pids = subprocess.run(['ip', 'netns', 'pids', ns], capture_output=True,
+                                  text=True, timeout=10).stdout.split()
+            for pid in pids:
+                try:
+                    os.kill(int(pid), signal.SIGKILL)
+                except (ProcessLookupError, ValueError):
+                    pass
+            subprocess.run(['ip', 'netns', 'del', ns], capture_output=True, timeout=10)
+
+
+@pytest.fixture
+def hosts():
+    reason = netns_unavailable()
+    if reason:
+        pytest.skip(reason)
+    h = Hosts()
+    try:
+        yield h
+    finally:
+        h.delete()
+
+
+def stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)
+
+
+def clock_seen(path: Path) -> np.ndarray:
+    """Rows ``(wall, sim time)`` the probe wrote (a last line being written is left out)."""
+    text = path.read_text() if path.exists() else ''
+    rows = [line.split() for line in text.splitlines() if line.count(' ') == 1]
+    return np.array([[float(w), float(t)] for w, t in rows]) if rows else np.empty((0, 2))
+
+
+def wait_for_sim_time(path: Path, t: float, timeout: float, procs) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        seen = clock_seen(path)
+        if len(seen) and seen[-1, 1] >= t:
+            return
+        assert all(p.poll() is None for p in procs), 'a launcher ended before the cut'
+        time.sleep(0.1)
+    raise AssertionError(f'the sim did not reach t = {t:g} s within {timeout:g} s')
+
+
+def test_a_cut_link_stops_the_robots_and_the_run_resumes_and_completes(hosts, tmp_path):
+    tree = yaml.safe_load(scenario_path('paper').read_text())
+    tree['simulation']['duration'] = DURATION
+    scenario = tmp_path / 'paper_55.yaml'
+    scenario.write_text(yaml.safe_dump(tree))
+    expected = run_in_process(load_scenario(str(scenario)))
+    assert [(c.stamp, c.target_id) for c in expected.captures] == [(46.1, 0), (50.85, 1)]
+
+    env = subprocess_env(next_domain(), tmp_path)
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET', FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
+    env.pop('ROS_STATIC_PEERS', None)
+    # The same options on both hosts; a lockstep timeout beyond the cut: no step without
+    # every answer (with the default 5 s the sim would step on, degraded, after the cut).
+    common = ['--scenario', str(scenario), '--no-animation', '--time-limit', '150',
+              '-p', 'sim.lockstep_timeout=60']
+    marco_polo = str(BIN / 'marco_polo')
+    out_a, out_b = tmp_path / 'host_a', tmp_path / 'host_b'
+    probe_out = tmp_path / 'clock.txt'
+    probe_script = tmp_path / 'probe.py'
+    probe_script.write_text(PROBE)
+    procs = [
+        hosts.popen(hosts.a, [marco_polo, *common, '--output', str(out_a),
+                              '--nodes', 'sim,recorder,tracker'], env, tmp_path / 'a.txt'),
+        hosts.popen(hosts.b, [marco_polo, *common, '--output', str(out_b),
+                              '--nodes', 'planner,pursuit'], env, tmp_path / 'b.txt')]
+    probe = hosts.popen(hosts.a, [sys.executable, str(probe_script), str(probe_out), '170'],
+                        env, tmp_path / 'probe.txt')
+    try:
+        wait_for_sim_time(probe_out, CUT_AT, 100.0, procs)
+        hosts.cut()
+        cut = time.monotonic()
+        time.sleep(CUT_FOR)
+        restored = time.monotonic()
+        hosts.restore()
+        codes = [p.wait(timeout=max(1.0, 150.0 - (time.monotonic() - cut))) for p in procs]
+    finally:
+        for p in (*procs, probe):
+            stop(p)
+    text_a, text_b = (tmp_path / 'a.txt').read_text(), (tmp_path / 'b.txt').read_text()
+    assert codes == [0, 0], text_a[-3000:] + text_b[-3000:]
+    assert 'simulated the end (t = 55.00 s)' in text_b
+    sim_log = (out_a / 'logs' / 'sim.log').read_text()
+    assert ', 0 lockstep timeouts' in sim_log, sim_log[-2000:]
+
+    seen = clock_seen(probe_out)
+    at_cut = seen[seen[:, 0] <= cut, 1].max()
+    # A step whose answers were under way may still be taken; then none while cut.
+    settled = seen[seen[:, 0] <= cut + 1.0, 1].max()
+    assert settled - at_cut <= 0.1 + 1e-9
+    during = seen[(seen[:, 0] > cut + 1.0) & (seen[:, 0] <= restored), 1]
+    assert np.all(during <= settled + 1e-9), 'the sim stepped while the link was down'
+    after = seen[seen[:, 0] > restored]
+    assert after[-1, 1] == pytest.approx(DURATION)
+    resumed = after[after[:, 1] > settled + 1e-9, 0].min() - restored
+    print(f'sim time at the cut {at_cut:.2f} s, stalled at {settled:.2f} s for the '
+          f'{CUT_FOR:g} s cut; first step {resumed:.2f} s after the link was back')
+
+    run = load_run(out_a / 'bag')
+    # The robots were moving before the cut: the stall stopped moving robots.
+    moving = [i for i, rows in run.pursuers.items()
+              if np.any(np.abs(rows[(rows[:, 0] > settled - 1.0) & (rows[:, 0] <= settled), 4])
+                        > 0.01)]
+    assert moving, 'no robot was moving when the link was cut'
+    # Nothing lost, nothing changed: the in-process runner's run, both targets captured.
+    assert [(c.stamp, c.pursuer, c.target_id) for c in run.captures] == [
+        (c.stamp, c.pursuer, c.target_id) for c in expected.captures]
+    for i in expected.pursuers:
+        np.testing.assert_allclose(run.pursuers[i], expected.pursuers[i], rtol=0, atol=1e-9)
