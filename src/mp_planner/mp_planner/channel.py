@@ -102,37 +102,39 @@ def best_channel(graph: nx.Graph, start: int, start_xy: Sequence[float],
         nbrs[c] = out
 
     def terminal(c: int, m: int) -> float:
-        return w1 * bin(m).count('1') + w2 * g[c]
+        return w1 * ones[m] + w2 * g[c]
 
     # bound[(c, m)] = max over walks from (c, m) to (t, M) of terminal(t, M) - w3 dist.
     full = (1 << len(tracks)) - 1
-    label = {}
-    heap = []
-    for c in component:
-        for m in range(full + 1):
-            label[(c, m)] = -terminal(c, m)
-            heap.append((label[(c, m)], c, m))
+    ones = [bin(m).count('1') for m in range(full + 1)]
+    # Labels per cell, indexed by m (the same values as a dict of (c, m), read faster).
+    labels = {c: [-(w1 * ones[m] + w2 * g[c]) for m in range(full + 1)] for c in component}
+    heap = [(labels[c][m], c, m) for c in component for m in range(full + 1)]
     heapq.heapify(heap)
-    done = set()
+    pop, push = heapq.heappop, heapq.heappush
     while heap:
-        lab, c2, m2 = heapq.heappop(heap)
-        if (c2, m2) in done or lab > label[(c2, m2)]:
+        lab, c2, m2 = pop(heap)
+        # An entry is pushed only below its state's label, and a popped state's label never
+        # falls again (costs grow by w3 d >= 0): the entry that is not stale is its last.
+        if lab > labels[c2][m2]:
             continue
-        done.add((c2, m2))
-        if m2 & mask[c2] != mask[c2]:
+        k2 = mask[c2]
+        if m2 & k2 != k2:
             continue  # no walk enters c2 without crediting its tracks
-        fixed, free_bits = m2 & ~mask[c2], m2 & mask[c2]
+        fixed, free_bits = m2 & ~k2, m2 & k2
         for c, d in nbrs[c2]:
             cost = lab + w3 * d
+            into = labels[c]
             sub = free_bits
             while True:  # every m with m | mask[c2] == m2
                 m = fixed | sub
-                if cost < label[(c, m)]:
-                    label[(c, m)] = cost
-                    heapq.heappush(heap, (cost, c, m))
+                if cost < into[m]:
+                    into[m] = cost
+                    push(heap, (cost, c, m))
                 if sub == 0:
                     break
                 sub = (sub - 1) & free_bits
+    label = {(c, m): v for c, row in labels.items() for m, v in enumerate(row)}
 
     best = Channel((start,), frozenset(), 0.0, w2 * g[start])
     tie = itertools.count()
