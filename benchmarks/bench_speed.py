@@ -1,0 +1,202 @@
+"""Speed of the in-process side (issue 15), before and after, side by side (figures printed).
+
+    .venv/bin/python benchmarks/bench_speed.py [--base 0cb32d2] [--repeats 3]
+        [--team-duration 20] [--suite-scenarios 2] [--only runner,whole,replan,team,suite]
+
+The code at ``--base`` (a git worktree made under /tmp if there is none) and this tree run
+in turns, one child process each, in the same script run, so that both see the same load
+on a shared machine; each figure is the median of ``--repeats`` turns, and the ratio is
+base over this tree. Figures:
+
+- ``runner``: the in-process runner on the default scenario, start-up excluded: a 120 s run
+  minus a 1 s run in one process, as real-time factor (simulated seconds per wall second);
+- ``whole``: the whole default run in process, start-up and figure included
+  (``marco_polo --in-process --no-animation``, the child's wall time);
+- ``replan``: one replan from scratch (a new coordinator: empty caches) with 20 pursuers and
+  5 hypothesised tracks, the ``paper`` strategy (the median of 3 in each child);
+- ``team``: 20 pursuers x 50 targets (random arrivals, P_d 0.9, 0.5 false alarms per second
+  per sensor; :func:`bench_scaling.team_tree`) in process, a ``--team-duration`` run minus a
+  1 s run, as real-time factor;
+- ``suite``: the mission benchmark's default suite, its first ``--suite-scenarios``
+  scenarios, every default strategy, one job after the other (``run_job``); printed as the
+  sum of the jobs' wall times and that scaled to the suite's 100 scenarios on 2 workers (an
+  extrapolation: the suite itself is not run). The rows are compared between the trees.
+
+Each child also reports what its run gave (captures, detections), so a speed-up that
+changed a run shows.
+"""
+
+import argparse
+import json
+import os
+from pathlib import Path
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+from bench_scaling import team_tree
+
+ROOT = Path(__file__).resolve().parents[1]
+STARTING_COMMIT = '0cb32d2'
+"""The commit before issue 15's in-process work: the default base."""
+
+_RUNNER = """
+import json, sys, time
+from dataclasses import replace
+from mp_bringup.runner import run_in_process
+from mp_msgs_py.scenario import load_scenario, parse_scenario
+arg = json.loads(sys.argv[1])
+sc = load_scenario('paper') if arg['tree'] is None else parse_scenario(arg['tree'], '<team>')
+walls = {}
+for d in (1.0, sc.duration):
+    start = time.perf_counter()
+    run = run_in_process(replace(sc, duration=d))
+    walls[d] = time.perf_counter() - start
+print(json.dumps({'value': (sc.duration - 1.0) / (walls[sc.duration] - walls[1.0]),
+                  'run': [[(c.stamp, c.pursuer, c.target_id) for c in run.captures],
+                          len(run.detections)]}))
+"""
+
+_REPLAN = """
+import json, math, sys, time
+from mp_msgs_py.domain import TrackEstimate, UnicycleState
+from mp_msgs_py.scenario import parse_scenario
+from mp_planner.coordinator import Coordinator
+from mp_planner.stage import PlannerConfig
+sc = parse_scenario(json.loads(sys.argv[1])['tree'], '<team>')
+config = PlannerConfig(strategy='paper')
+(x0, y0), (x1, y1) = sc.boundary[0], sc.boundary[2]
+walls = []
+for _ in range(3):
+    c = Coordinator(sc, config)
+    for i, p in enumerate(sc.pursuers):
+        c.set_pose(i, UnicycleState(p.x, p.y, p.theta))
+    events = {}
+    for j in range(5):  # five lines across S, each with enough events to be hypothesised
+        y = y0 + (j + 0.5) * (y1 - y0) / 5
+        c.set_track(TrackEstimate(j, 10.0, x0 + 0.3 * (x1 - x0), y, 0.2, 0.02 * (j - 2),
+                                  (0.01, 0.0, 0.0, 0.01), (1e-3, 0.0, 0.0, 1e-3)), False)
+        events[j] = config.hypothesis_events
+    c.set_events(events)
+    start = time.perf_counter()
+    d = c.replan(10.0)
+    walls.append(time.perf_counter() - start)
+print(json.dumps({'value': sorted(walls)[1] * 1000.0,
+                  'run': [d.hypotheses, sorted(d.modes.items()), sorted(
+                      (i, [list(map(float, w)) for w in p]) for i, p in d.plans.items())]}))
+"""
+
+_SUITE = """
+import json, sys, time
+from mp_bringup.benchmark import make_jobs, run_job
+from mp_bringup.strategies import DEFAULT_STRATEGIES
+from mp_bringup.suites import SUITES
+n = json.loads(sys.argv[1])['scenarios']
+jobs = make_jobs([SUITES['default']], DEFAULT_STRATEGIES, n)
+rows = [run_job(j) for j in jobs]
+print(json.dumps({'value': sum(r['wall'] for r in rows),
+                  'run': [{k: v for k, v in r.items() if k not in ('wall', 'commit')}
+                          for r in rows]}))
+"""
+
+
+def tree_env(root: Path) -> dict:
+    """Return the environment that imports the packages of the tree at ``root``."""
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(str(p) for p in sorted((root / 'src').iterdir())
+                                        if p.is_dir())
+    return env
+
+
+def base_tree(ref: str) -> Path:
+    """Return a worktree of ``ref`` (made under /tmp if absent)."""
+    sha = subprocess.run(['git', '-C', str(ROOT), 'rev-parse', '--short', ref],
+                         capture_output=True, text=True, check=True).stdout.strip()
+    path = Path(tempfile.gettempdir()) / f'bench-speed-{sha}'
+    if not (path / 'src').is_dir():
+        subprocess.run(['git', '-C', str(ROOT), 'worktree', 'add', '--detach', str(path),
+                        sha], capture_output=True, check=True)
+    return path
+
+
+def child(code: str, arg: dict, env: dict) -> dict:
+    """Run ``code`` in a child process of ``env``; return its JSON answer."""
+    proc = subprocess.run([sys.executable, '-c', code, json.dumps(arg)], env=env, cwd='/tmp',
+                          capture_output=True, text=True)
+    if proc.returncode:
+        raise RuntimeError(proc.stderr[-3000:])
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def whole(arg: dict, env: dict) -> dict:
+    """Time ``marco_polo --in-process --no-animation`` (start-up and figure included)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        proc = subprocess.run([sys.executable, '-m', 'mp_bringup.launcher', '--in-process',
+                               '--no-animation', '--output', str(Path(tmp) / 'out')],
+                              env=env, cwd='/tmp', capture_output=True, text=True)
+        wall = time.perf_counter() - start
+        if proc.returncode:
+            raise RuntimeError(proc.stdout[-2000:] + proc.stderr[-2000:])
+        summary = (Path(tmp) / 'out' / 'summary.json').read_text()
+    return {'value': wall, 'run': summary}
+
+
+def main() -> None:
+    """Measure every figure on both trees, in turns, and print them side by side."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--base', default=STARTING_COMMIT, help='the code to compare with')
+    parser.add_argument('--repeats', type=int, default=3)
+    parser.add_argument('--team-duration', type=float, default=20.0)
+    parser.add_argument('--suite-scenarios', type=int, default=2)
+    parser.add_argument('--only', default='runner,whole,replan,team,suite')
+    args = parser.parse_args()
+    trees = {'base': tree_env(base_tree(args.base)), 'this': tree_env(ROOT)}
+    team = team_tree(20, 50, args.team_duration)
+    figures = {
+        'runner': ('in-process runner, default scenario, start-up excluded', 'x real time',
+                   lambda env: child(_RUNNER, {'tree': None}, env), True),
+        'whole': ('whole 120 s default run in process, start-up and figure included', 's',
+                  lambda env: whole({}, env), False),
+        'replan': ('replan from scratch, 20 pursuers, 5 hypotheses', 'ms',
+                   lambda env: child(_REPLAN, {'tree': team}, env), False),
+        'team': (f'20 pursuers x 50 targets in process ({args.team_duration:g} s run, '
+                 'start-up excluded)', 'x real time',
+                 lambda env: child(_RUNNER, {'tree': team}, env), True),
+        'suite': (f'mission benchmark default suite, {args.suite_scenarios} scenarios x '
+                  'every default strategy, serial', 's',
+                  lambda env: child(_SUITE, {'scenarios': args.suite_scenarios}, env), False),
+    }
+    commit = subprocess.run(['git', '-C', str(ROOT), 'rev-parse', '--short', 'HEAD'],
+                            capture_output=True, text=True).stdout.strip()
+    print(f'base {args.base} against this tree (HEAD {commit}, with its uncommitted edits); '
+          f'medians of {args.repeats} turns; {os.cpu_count()} cores, load '
+          f'{os.getloadavg()[0]:.1f} at the start')
+    for name in args.only.split(','):
+        label, unit, measure, higher = figures[name]
+        values: dict[str, list] = {'base': [], 'this': []}
+        runs: dict[str, object] = {}
+        for _ in range(args.repeats):
+            for which, env in trees.items():
+                out = measure(env)
+                values[which].append(out['value'])
+                runs[which] = out['run']
+        b, t = (statistics.median(values[k]) for k in ('base', 'this'))
+        gain = t / b if higher else b / t
+        same = 'the same' if runs['base'] == runs['this'] else 'DIFFERENT'
+        print(f'{label}: base {b:.3g} {unit}, this {t:.3g} {unit}: {gain:.2f}x faster '
+              f'(runs {same}; turns: base {[round(v, 3) for v in values["base"]]}, '
+              f'this {[round(v, 3) for v in values["this"]]})', flush=True)
+        if name == 'suite':
+            print(f'   extrapolated to the suite (100 scenarios, 2 workers): base '
+                  f'{b * 100 / args.suite_scenarios / 2 / 60:.1f} min, this '
+                  f'{t * 100 / args.suite_scenarios / 2 / 60:.1f} min', flush=True)
+        if same != 'the same':
+            print(f'   base run: {str(runs["base"])[:400]}\n   this run: '
+                  f'{str(runs["this"])[:400]}')
+
+
+if __name__ == '__main__':
+    main()
