@@ -15,10 +15,17 @@ reliable) and the run goes on. Watched from host A (a probe on ``/clock``) and r
 the bag: no step while the link was down, steps again after, and the same run as the
 in-process runner's (both targets captured, the same trajectories).
 
+Lockstep, not free run: a lockstep run does not depend on timing, so the run after the cut
+can be checked against the in-process runner to the last bit. A free run depends on the
+load (on this shared 2-core machine at a load of 17 to 25, free runs at a real-time factor
+of 1.5 to 2.5 confirmed no track and hardly drove, on one host as on two), so that whether
+the robots drive again after the cut would test the machine's load, not the link.
+
 Needs root (``ip netns``); skipped otherwise, with the reason. Addresses are the test's
 own, inside its namespaces only; the namespaces (and so the link) are deleted at the end.
 """
 
+from dataclasses import dataclass
 import itertools
 import os
 from pathlib import Path
@@ -39,7 +46,7 @@ from mp_msgs_py.scenario import load_scenario, scenario_path
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-DURATION = 55.0
+DURATION = 51.0
 """Simulated seconds of the default scenario kept: both captures (46.1 s, 50.85 s) are in."""
 CUT_AT = 30.0
 """Sim time after which the link is cut (pursuers are already moving)."""
@@ -58,17 +65,17 @@ from rosgraph_msgs.msg import Clock
 from mp_msgs_py import conversions as cv, names, qos
 ctx = Context()
 rclpy.init(context=ctx)
-node = rclpy.create_node('clock_probe', context=ctx, start_parameter_services=False)
+node = rclpy.create_node('probe', context=ctx, start_parameter_services=False)
 out = open(sys.argv[1], 'w', buffering=1)
 node.create_subscription(Clock, names.CLOCK, lambda m: out.write(
-    f'{time.monotonic():.4f} {cv.time_from_msg(m.clock):.4f}\\n'), qos.CLOCK)
+    f'c {time.monotonic():.4f} {cv.time_from_msg(m.clock):.4f}\\n'), qos.CLOCK)
 executor = SingleThreadedExecutor(context=ctx)
 executor.add_node(node)
 deadline = time.monotonic() + float(sys.argv[2])
 while time.monotonic() < deadline:
     executor.spin_once(timeout_sec=0.05)
 """
-"""Host A's view of the sim's progress: each ``/clock`` with the wall time it came."""
+"""Host A's view of the sim's progress: each ``/clock``, with the wall time it came."""
 
 
 def ip(*args: str) -> None:
@@ -160,53 +167,70 @@ def stop(proc: subprocess.Popen) -> None:
             proc.wait(timeout=10)
 
 
-def clock_seen(path: Path) -> np.ndarray:
-    """Rows ``(wall, sim time)`` the probe wrote (a last line being written is left out)."""
+def probe_lines(path: Path, kind: str, fields: int) -> np.ndarray:
+    """Rows of one kind the probe wrote (a last line still being written is left out)."""
     text = path.read_text() if path.exists() else ''
-    rows = [line.split() for line in text.splitlines() if line.count(' ') == 1]
-    return np.array([[float(w), float(t)] for w, t in rows]) if rows else np.empty((0, 2))
+    rows = [line.split()[1:] for line in text.splitlines()
+            if line.startswith(kind + ' ') and len(line.split()) == fields + 1]
+    return np.array(rows, dtype=float) if rows else np.empty((0, fields))
 
 
-def wait_for_sim_time(path: Path, t: float, timeout: float, procs) -> None:
+def clock_seen(path: Path) -> np.ndarray:
+    """Rows ``(wall, sim time)``: every ``/clock`` host A's probe received."""
+    return probe_lines(path, 'c', 2)
+
+
+def wait_for(condition, timeout: float, procs, what: str) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        seen = clock_seen(path)
-        if len(seen) and seen[-1, 1] >= t:
+        if condition():
             return
-        assert all(p.poll() is None for p in procs), 'a launcher ended before the cut'
+        assert all(p.poll() is None for p in procs), f'a launcher ended before {what}'
         time.sleep(0.1)
-    raise AssertionError(f'the sim did not reach t = {t:g} s within {timeout:g} s')
+    raise AssertionError(f'no {what} within {timeout:g} s')
 
 
-def test_a_cut_link_stops_the_robots_and_the_run_resumes_and_completes(hosts, tmp_path):
+def default_scenario(tmp_path: Path, duration: float = DURATION) -> Path:
     tree = yaml.safe_load(scenario_path('paper').read_text())
-    tree['simulation']['duration'] = DURATION
-    scenario = tmp_path / 'paper_55.yaml'
-    scenario.write_text(yaml.safe_dump(tree))
-    expected = run_in_process(load_scenario(str(scenario)))
-    assert [(c.stamp, c.target_id) for c in expected.captures] == [(46.1, 0), (50.85, 1)]
+    tree['simulation']['duration'] = duration
+    path = tmp_path / f'paper_{duration:g}.yaml'
+    path.write_text(yaml.safe_dump(tree))
+    return path
 
+
+@dataclass
+class CutRun:
+    """What happened in a run across the two hosts whose link was cut."""
+
+    codes: list
+    text: str
+    """Both launchers' output."""
+    probe: Path
+    cut: float
+    restored: float
+    """Wall times (monotonic) of the cut and of the link back."""
+    out_a: Path
+
+
+def run_across(hosts: 'Hosts', tmp_path: Path, options: list[str], cut_when) -> CutRun:
+    """Run the scenario on both hosts; cut the link once ``cut_when(probe file)`` holds."""
     env = subprocess_env(next_domain(), tmp_path)
     env.update(ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET', FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
     env.pop('ROS_STATIC_PEERS', None)
-    # The same options on both hosts; a lockstep timeout beyond the cut: no step without
-    # every answer (with the default 5 s the sim would step on, degraded, after the cut).
-    common = ['--scenario', str(scenario), '--no-animation', '--time-limit', '150',
-              '-p', 'sim.lockstep_timeout=60']
+    common = ['--no-animation', '--time-limit', '150', *options]
     marco_polo = str(BIN / 'marco_polo')
     out_a, out_b = tmp_path / 'host_a', tmp_path / 'host_b'
-    probe_out = tmp_path / 'clock.txt'
-    probe_script = tmp_path / 'probe.py'
-    probe_script.write_text(PROBE)
+    probe_out = tmp_path / 'probe.txt'
+    (tmp_path / 'probe.py').write_text(PROBE)
     procs = [
         hosts.popen(hosts.a, [marco_polo, *common, '--output', str(out_a),
                               '--nodes', 'sim,recorder,tracker'], env, tmp_path / 'a.txt'),
         hosts.popen(hosts.b, [marco_polo, *common, '--output', str(out_b),
                               '--nodes', 'planner,pursuit'], env, tmp_path / 'b.txt')]
-    probe = hosts.popen(hosts.a, [sys.executable, str(probe_script), str(probe_out), '170'],
-                        env, tmp_path / 'probe.txt')
+    probe = hosts.popen(hosts.a, [sys.executable, str(tmp_path / 'probe.py'), str(probe_out),
+                                  '170'], env, tmp_path / 'probe_log.txt')
     try:
-        wait_for_sim_time(probe_out, CUT_AT, 100.0, procs)
+        wait_for(lambda: cut_when(probe_out), 100.0, procs, 'moment to cut the link')
         hosts.cut()
         cut = time.monotonic()
         time.sleep(CUT_FOR)
@@ -216,11 +240,25 @@ def test_a_cut_link_stops_the_robots_and_the_run_resumes_and_completes(hosts, tm
     finally:
         for p in (*procs, probe):
             stop(p)
-    text_a, text_b = (tmp_path / 'a.txt').read_text(), (tmp_path / 'b.txt').read_text()
-    assert codes == [0, 0], text_a[-3000:] + text_b[-3000:]
-    assert 'simulated the end (t = 55.00 s)' in text_b
-    sim_log = (out_a / 'logs' / 'sim.log').read_text()
+    text = (tmp_path / 'a.txt').read_text() + (tmp_path / 'b.txt').read_text()
+    return CutRun(codes, text, probe_out, cut, restored, out_a)
+
+
+def test_in_lockstep_a_cut_link_stalls_the_run_which_resumes_and_completes(hosts, tmp_path):
+    scenario = default_scenario(tmp_path)
+    expected = run_in_process(load_scenario(str(scenario)))
+    assert [(c.stamp, c.target_id) for c in expected.captures] == [(46.1, 0), (50.85, 1)]
+
+    # The same options on both hosts; a lockstep timeout beyond the cut: no step without
+    # every answer (with the default 5 s the sim would step on, degraded, after the cut).
+    r = run_across(hosts, tmp_path, ['--scenario', str(scenario),
+                                     '-p', 'sim.lockstep_timeout=60'],
+                   lambda probe: len(clock_seen(probe)) and clock_seen(probe)[-1, 1] >= CUT_AT)
+    assert r.codes == [0, 0], r.text[-6000:]
+    assert f'simulated the end (t = {DURATION:.2f} s)' in r.text
+    sim_log = (r.out_a / 'logs' / 'sim.log').read_text()
     assert ', 0 lockstep timeouts' in sim_log, sim_log[-2000:]
+    cut, restored, out_a, probe_out = r.cut, r.restored, r.out_a, r.probe
 
     seen = clock_seen(probe_out)
     at_cut = seen[seen[:, 0] <= cut, 1].max()
@@ -246,3 +284,4 @@ def test_a_cut_link_stops_the_robots_and_the_run_resumes_and_completes(hosts, tm
         (c.stamp, c.pursuer, c.target_id) for c in expected.captures]
     for i in expected.pursuers:
         np.testing.assert_allclose(run.pursuers[i], expected.pursuers[i], rtol=0, atol=1e-9)
+
