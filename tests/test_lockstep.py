@@ -5,6 +5,7 @@ import random
 from conftest import spin_until
 import pytest
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from std_msgs.msg import Header
 
@@ -38,12 +39,19 @@ def test_cadence_late_start_keeps_the_grid():
         Cadence(0.0)
 
 
+EXECUTORS = [pytest.param(SingleThreadedExecutor, id='single-threaded'),
+             pytest.param(EventsExecutor, id='events')]
+"""The wait-set executor the tests drive nodes with, and the one the nodes spin."""
+
+
 @pytest.mark.ros
-def test_gate_runs_each_step_after_every_message_before_its_notice(ros_context):
+@pytest.mark.parametrize('executor', EXECUTORS)
+def test_gate_runs_each_step_after_every_message_before_its_notice(ros_context, executor):
     """Bursts of several messages per topic, the notice right behind them: none is missed.
 
-    rclpy takes one message per subscription per wait, so a stage that ran on the notice's
-    arrival would often miss the end of a burst; the gate must not.
+    rclpy's wait-set executors take one message per subscription per wait, so a stage that
+    ran on the notice's arrival would often miss the end of a burst; the gate must not,
+    under either executor.
     """
     upstream = Node('upstream', context=ros_context)
     pubs = [upstream.create_publisher(Header, topic, qos.SENSOR_STREAM)
@@ -71,7 +79,7 @@ def test_gate_runs_each_step_after_every_message_before_its_notice(ros_context):
     upstream.create_subscription(Header, 'stage/step_done',
                                  lambda m: done.append(cv.time_from_msg(m.stamp)),
                                  qos.LOCKSTEP)
-    ex = SingleThreadedExecutor(context=ros_context)
+    ex = executor(context=ros_context)
     ex.add_node(upstream)
     ex.add_node(stage)
     assert spin_until(ex, lambda: all(p.get_subscription_count() for p in pubs)
@@ -96,7 +104,8 @@ def test_gate_runs_each_step_after_every_message_before_its_notice(ros_context):
 
 
 @pytest.mark.ros
-def test_a_repeated_notice_is_passed_on_and_a_restart_runs_again(ros_context):
+@pytest.mark.parametrize('executor', EXECUTORS)
+def test_a_repeated_notice_is_passed_on_and_a_restart_runs_again(ros_context, executor):
     upstream = Node('upstream', context=ros_context)
     notice = upstream.create_publisher(Header, 'up/step_done', qos.LOCKSTEP)
     stage = Node('stage', context=ros_context)
@@ -106,7 +115,7 @@ def test_a_repeated_notice_is_passed_on_and_a_restart_runs_again(ros_context):
     upstream.create_subscription(Header, 'stage/step_done',
                                  lambda m: done.append(cv.time_from_msg(m.stamp)),
                                  qos.LOCKSTEP)
-    ex = SingleThreadedExecutor(context=ros_context)
+    ex = executor(context=ros_context)
     ex.add_node(upstream)
     ex.add_node(stage)
     assert spin_until(ex, lambda: notice.get_subscription_count() == 1 and

@@ -3,15 +3,20 @@
 The sim publishes a step's state and then :data:`names.SIM_STEP_DONE`; the tracker, the
 planner and the pursuits each wait for the notice of the stage before them, then for every
 message published before that notice to be taken, run their step and say so. rclpy's
-executor takes one message per subscription per wait and handles guard conditions after
-subscriptions, so a wait in which the gate's guard fires and no counted message was taken
-means that the queues are empty: only then does the step run. The outcome is then the
-same whatever the processes' timing, which is what makes runs reproducible.
+wait-set executors take one message per subscription per wait and handle guard conditions
+after subscriptions, so a wait in which the gate's guard fires and no counted message was
+taken means that the queues are empty: only then does the step run. rclpy's
+``EventsExecutor`` (what the nodes spin, :func:`mp_msgs_py.nodes.run`: it supports no
+guard condition) runs its events in the order they arrived, so there the look again is a
+task queued behind every message that arrived before the notice (and before the look).
+The outcome is then the same whatever the processes' timing, which is what makes runs
+reproducible.
 """
 
 from collections import deque
 from typing import Any, Callable, Optional
 
+from rclpy.executors import Executor
 from rclpy.node import Node
 from std_msgs.msg import Header
 
@@ -23,6 +28,7 @@ class StepGate:
 
     def __init__(self, node: Node, upstream: str, done: Optional[str],
                  on_step: Callable[[float], None]):
+        self._node = node
         self._on_step = on_step
         self._steps: deque[float] = deque()
         self._taken = 0
@@ -31,7 +37,8 @@ class StepGate:
         self._last: Optional[float] = None
         self._done_pub = node.create_publisher(Header, done, qos.LOCKSTEP) if done else None
         node.create_subscription(Header, upstream, self._on_upstream, qos.LOCKSTEP)
-        self._guard = node.create_guard_condition(self._on_guard)
+        # Made at the first look, once the executor is known (an EventsExecutor refuses one).
+        self._guard = None
 
     def counted(self, callback: Callable[[Any], None]) -> Callable[[Any], None]:
         """Wrap a subscription callback whose messages a step must have taken before it runs."""
@@ -59,6 +66,12 @@ class StepGate:
 
     def _arm(self) -> None:
         self._mark = self._taken
+        executor = self._node.executor
+        if executor is not None and not isinstance(executor, Executor):
+            executor.create_task(self._on_guard)  # an EventsExecutor: behind what came in
+            return
+        if self._guard is None:
+            self._guard = self._node.create_guard_condition(self._on_guard)
         self._guard.trigger()
 
     def _on_guard(self) -> None:

@@ -1,6 +1,7 @@
 """Plumbing every Marco Polo node shares: parameter ranges and the ``main`` loop.
 
-``run`` is the thin ``main`` of ros2/examples once: init, spin an explicit executor,
+``run`` is the thin ``main`` of ros2/examples once: init, spin an explicit executor (rclpy's
+``EventsExecutor``: a callback costs a fraction of a wait-set executor's round),
 Ctrl-C and external shutdown end it quietly, a user mistake (a bad scenario, an existing
 bag) is one line on stderr and exit code 2, and the node is destroyed and the context
 shut down whatever happened. A node started by the launcher dies with it, however the
@@ -24,7 +25,8 @@ from rclpy.exceptions import (
     InvalidParameterValueException,
     ParameterUninitializedException,
 )
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -88,19 +90,18 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
         if not any(str(a).startswith('--log-level') for a in (sys.argv if args is None
                                                                else args)):
             rclpy.logging.set_logger_level('rcl', rcl_level)
+    # Before the drain's handlers: the executor installs its own (a shutdown on SIGINT/SIGTERM).
+    executor = EventsExecutor()
     if drain is not None:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
     node = None
     try:
         node = make()
-        executor = SingleThreadedExecutor()
         executor.add_node(node)
-        if done is None and drain is None:
-            executor.spin()
-        else:
-            while rclpy.ok() and not stop.is_set() and not (done is not None and done(node)):
-                executor.spin_once(timeout_sec=0.1)
+        # Never EventsExecutor.spin(): in rclpy 7.1.5 it stops taking messages.
+        while rclpy.ok() and not stop.is_set() and not (done is not None and done(node)):
+            executor.spin_once(timeout_sec=0.1)
         if drain is not None and stop.is_set():
             _drain(executor, lambda: drain(node))
     except USER_ERRORS as exc:
@@ -257,7 +258,7 @@ DRAIN_LIMIT = 15.0
 """Wall seconds a drain may take at most."""
 
 
-def _drain(executor: SingleThreadedExecutor, count: Callable[[], int]) -> None:
+def _drain(executor: Executor, count: Callable[[], int]) -> None:
     end = time.monotonic() + DRAIN_LIMIT
     last, quiet_since = count(), time.monotonic()
     while time.monotonic() < end and time.monotonic() - quiet_since < DRAIN_QUIET:

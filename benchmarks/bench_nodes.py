@@ -1,0 +1,357 @@
+"""The nodes' speed, latency and memory, before and after, side by side in one run.
+
+Every figure runs the real processes (``marco_polo``) of two trees one after the other, so
+that both see the same machine: this tree and a git worktree of ``--base`` (default: the
+commit this work started from), each on its own ``PYTHONPATH`` and ROS domain.
+
+- ``lockstep``: nine processes in lockstep on the default scenario; the real-time factor is
+  110 s over the wall time of a 120 s run minus that of a 10 s run (start-up, shutdown and
+  the report cancel out).
+- ``scale``: 20 pursuers x 50 targets (random arrivals, clutter; built below): the same
+  difference, a ``--scale-duration`` run minus a 10 s run.
+- ``latency``: free-running at 1x (``--no-lockstep --real-time-factor 1``), a probe in this
+  process stamps (``time.monotonic``) every detection, tracker update, planner decision and
+  ``cmd_vel`` as it arrives. A detection's *reacting* ``cmd_vel``: the tracker's first update
+  (``tracks/events``, published at every update) arriving after the detection; then
+  the planner's first decision (``planner/status``) arriving after that update; then the
+  first ``cmd_vel`` of any pursuer arriving after that decision. The legs are printed too:
+  tracker (held to its ``update_rate`` grid), planner (replans at ``replan_rate`` or on an
+  event), pursuit (its control timer), so what the cadences add is told apart from what
+  the transport adds.
+- ``memory``: the RSS of every node (psutil), sampled every few wall seconds over a
+  ``--memory-duration`` lockstep run of the default map (this tree only): first sample after
+  the warm-up (10 % of the run) against the last, per node.
+
+Usage: ``python benchmarks/bench_nodes.py [--figures lockstep,scale,latency,memory]``.
+"""
+
+import argparse
+import bisect
+from contextlib import contextmanager
+import itertools
+import math
+import os
+from pathlib import Path
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from typing import Iterator, Optional
+
+import psutil
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+BASE = '0cb32d2'
+"""The commit this work started from (before the nodes' executor change)."""
+_domains = itertools.count(150 + os.getpid() % 40)
+
+
+def tree_env(tree: Path, domain: int) -> dict:
+    """Return the environment that runs ``tree``'s packages in ROS domain ``domain``."""
+    env = dict(os.environ)
+    env.update(PYTHONPATH=os.pathsep.join(str(p) for p in sorted((tree / 'src').iterdir())),
+               ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               PYTHONUNBUFFERED='1')
+    return env
+
+
+@contextmanager
+def worktree(rev: str) -> Iterator[Path]:
+    """Yield a temporary git worktree of ``rev``."""
+    path = Path(tempfile.mkdtemp(prefix='bench-nodes-base-'))
+    path.rmdir()
+    subprocess.run(['git', '-C', str(ROOT), 'worktree', 'add', '--detach', str(path), rev],
+                   check=True, capture_output=True)
+    try:
+        yield path
+    finally:
+        subprocess.run(['git', '-C', str(ROOT), 'worktree', 'remove', '--force', str(path)],
+                       capture_output=True)
+
+
+def scenario_file(folder: Path, name: str, duration: float, scale: bool = False) -> Path:
+    """Write the default scenario (or the 20 x 50 one) with ``duration``; return its path."""
+    tree = yaml.safe_load((ROOT / 'src/mp_msgs_py/mp_msgs_py/scenarios/paper.yaml')
+                          .read_text())
+    tree['name'] = name
+    tree['simulation']['duration'] = duration
+    if scale:
+        side = 20.0
+        tree['workspace'] = {'boundary': [[0.0, 0.0], [side, 0.0], [side, side], [0.0, side]],
+                             'obstacles': []}
+        tree['pursuers'] = [{'pose': [2.0 + 4.0 * i, 2.5 + 5.0 * j, 0.0],
+                             'platform_side': 0.25, 'sensor_radius': 1.5, 'v_max': 0.5,
+                             'w_max': 1.0} for j in range(4) for i in range(5)]
+        tree['targets'] = {'v_min': 0.05, 'v_max': 0.3,
+                           'random': {'rate': 1.0, 'max_count': 50, 'seed': 3,
+                                      't_start': 0.0, 't_end': duration}}
+        tree['sensing'].update(p_detect=0.9, clutter_rate=0.2)
+    path = folder / f'{name}.yaml'
+    path.write_text(yaml.safe_dump(tree))
+    return path
+
+
+class Run:
+    """One ``marco_polo`` run of a tree; its wall time and its node processes."""
+
+    def __init__(self, tree: Path, scenario: Path, out: Path, *extra: str,
+                 on_nodes=None, time_limit: float = 3000.0):
+        self.out = out
+        cmd = [str(BIN / 'marco_polo'), '--scenario', str(scenario), '--output', str(out),
+               '--no-animation', '--time-limit', f'{time_limit:g}', *extra]
+        start = time.monotonic()
+        log = open(out.with_suffix('.log'), 'w')
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                env=tree_env(tree, next(_domains)))
+        if on_nodes is not None:
+            on_nodes(proc)
+        proc.wait()
+        log.close()
+        self.wall = time.monotonic() - start
+        self.code = proc.returncode
+        text = out.with_suffix('.log').read_text()
+        self.ok = self.code == 0 and ', 0 lockstep timeouts' in text
+        self.log = text
+
+
+def rtf(tree: Path, folder: Path, tag: str, long: Path, short: Path, duration: float,
+        repeats: int) -> tuple[Optional[float], list[str]]:
+    """Return the real-time factor (long minus short run, median of ``repeats``)."""
+    walls, notes = [], []
+    for k in range(repeats):
+        a = Run(tree, long, folder / f'{tag}-long-{k}')
+        b = Run(tree, short, folder / f'{tag}-short-{k}')
+        if not (a.ok and b.ok):
+            notes.append(f'{tag}: a run failed or was degraded (exit {a.code}, {b.code}); see '
+                         f'{a.out}.log')
+            continue
+        walls.append((a.wall, b.wall))
+    if not walls:
+        return None, notes
+    diff = statistics.median(a - b for a, b in walls)
+    notes.append(f'{tag}: walls ' + ', '.join(f'{a:.1f} s - {b:.1f} s' for a, b in walls))
+    return (duration - 10.0) / diff if diff > 0 else None, notes
+
+
+def _fmt(x: Optional[float], unit: str = 'x') -> str:
+    return '-' if x is None else f'{x:.2f}{unit}'
+
+
+def figure_rtf(base: Path, folder: Path, repeats: int, scale: bool, duration: float) -> None:
+    """Print the lockstep real-time factor of both trees (the default or the 20 x 50 run)."""
+    name = 'scale' if scale else 'paper'
+    long = scenario_file(folder, f'{name}_long', duration, scale)
+    short = scenario_file(folder, f'{name}_short', 10.0, scale)
+    results = {}
+    for tag, tree in (('base', base), ('this', ROOT)):
+        results[tag] = rtf(tree, folder, f'{name}-{tag}', long, short, duration, repeats)
+    for _, notes in results.values():
+        for note in notes:
+            print('   ', note)
+    b, t = results['base'][0], results['this'][0]
+    label = ('20 pursuers x 50 targets' if scale else 'nine processes, default scenario')
+    ratio = f'{t / b:.2f}' if b and t else '-'
+    print(f'{label}, lockstep, real-time factor: base {_fmt(b)}, this {_fmt(t)}, '
+          f'this/base {ratio}')
+
+
+class Probe:
+    """Stamps, in a thread of this process, what arrives on the latency chain's topics."""
+
+    def __init__(self, domain: int, pursuers: int):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import Int32MultiArray
+
+        from mp_msgs_py import names
+        from mp_msgs_py.conversions import time_from_msg
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        node = Node('latency_probe', context=self.context)
+        q = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.seen: list[tuple[float, str, float]] = []
+        """``(monotonic arrival, kind, sim stamp or -1)``: detection, track, plan, cmd."""
+
+        def stamp(kind, sim_time=lambda m: -1.0):
+            def on(msg):
+                self.seen.append((time.monotonic(), kind, sim_time(msg)))
+            return on
+        def header(msg) -> float:
+            return time_from_msg(msg.header.stamp)
+        for i in range(pursuers):
+            node.create_subscription(PoseWithCovarianceStamped,
+                                     names.pursuer_topic(i, names.DETECTIONS),
+                                     stamp('detection', header), q)
+            node.create_subscription(Twist, names.pursuer_topic(i, names.CMD_VEL),
+                                     stamp('cmd'), q)
+        # tracks/events: every tracker update publishes it (no stamp of its own).
+        node.create_subscription(Int32MultiArray, names.TRACK_EVENTS, stamp('track'), q)
+        node.create_subscription(DiagnosticArray, names.PLANNER_STATUS, stamp('plan', header),
+                                 q)
+        self._node = node
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self) -> None:
+        """Stop the probe's thread and its context."""
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self._node.destroy_node()
+        self.context.try_shutdown()
+
+
+def chain_latencies(seen: list[tuple[float, str, float]]) -> dict[str, list[float]]:
+    """Return, per leg and in total, the wall seconds of each detection's reaction chain."""
+    by_kind: dict[str, list[tuple[float, float]]] = {'detection': [], 'track': [], 'plan': [],
+                                                     'cmd': []}
+    for w, kind, t in sorted(seen):
+        by_kind[kind].append((w, t))
+
+    def first_after(kind: str, w0: float) -> Optional[float]:
+        arrivals = by_kind[kind]
+        k = bisect.bisect_right(arrivals, (w0, math.inf))
+        return arrivals[k][0] if k < len(arrivals) else None
+    legs: dict[str, list[float]] = {'tracker': [], 'planner': [], 'pursuit': [], 'total': []}
+    for w, _ in by_kind['detection']:
+        w_track = first_after('track', w)
+        w_plan = first_after('plan', w_track) if w_track is not None else None
+        w_cmd = first_after('cmd', w_plan) if w_plan is not None else None
+        if w_cmd is None:
+            continue
+        legs['tracker'].append(w_track - w)
+        legs['planner'].append(w_plan - w_track)
+        legs['pursuit'].append(w_cmd - w_plan)
+        legs['total'].append(w_cmd - w)
+    return legs
+
+
+def _pct(values: list[float], q: float) -> float:
+    s = sorted(values)
+    return s[min(len(s) - 1, int(q * len(s)))]
+
+
+def figure_latency(base: Path, folder: Path, duration: float) -> None:
+    """Print the detection -> cmd_vel chain's legs and total for both trees."""
+    scenario = scenario_file(folder, 'latency', duration)
+    rows = {}
+    for tag, tree in (('base', base), ('this', ROOT)):
+        domain = next(_domains)
+        env = tree_env(tree, domain)
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        probe = Probe(domain, 5)
+        out = folder / f'latency-{tag}'
+        cmd = [str(BIN / 'marco_polo'), '--scenario', str(scenario), '--output', str(out),
+               '--no-animation', '--no-lockstep', '--real-time-factor', '1',
+               '--time-limit', f'{duration + 300:g}']
+        with open(out.with_suffix('.log'), 'w') as log:
+            code = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env).returncode
+        probe.close()
+        rows[tag] = (code, chain_latencies(probe.seen))
+    print(f'detection -> reacting cmd_vel, free-running at 1x, {duration:g} s of the default '
+          'scenario (ms: median / p99; n):')
+    for leg in ('tracker', 'planner', 'pursuit', 'total'):
+        cells = []
+        for tag in ('base', 'this'):
+            code, legs = rows[tag]
+            v = legs[leg]
+            cells.append(f'{tag} {1e3 * statistics.median(v):.1f} / {1e3 * _pct(v, 0.99):.1f} '
+                         f'(n {len(v)})' if v else f'{tag} - (exit {code})')
+        print(f'  {leg:8s} ' + ';  '.join(cells))
+
+
+def figure_memory(folder: Path, duration: float, period: float) -> None:
+    """Print every node's RSS after the warm-up and at the end of a long run (this tree)."""
+    scenario = scenario_file(folder, 'memory', duration)
+    samples: dict[str, list[tuple[float, int]]] = {}
+
+    def watch(proc: subprocess.Popen) -> None:
+        launcher = psutil.Process(proc.pid)
+        start = time.monotonic()
+        while proc.poll() is None:
+            try:
+                children = launcher.children()
+            except psutil.NoSuchProcess:
+                break
+            for child in children:
+                try:
+                    argv = child.cmdline()
+                    rss = child.memory_info().rss
+                except (psutil.NoSuchProcess, psutil.AccessDenied):
+                    continue
+                name = _node_name(argv)
+                if name is not None:
+                    samples.setdefault(name, []).append((time.monotonic() - start, rss))
+            time.sleep(period)
+    run = Run(ROOT, scenario, folder / 'memory', on_nodes=lambda p: threading.Thread(
+        target=watch, args=(p,), daemon=True).start(), time_limit=duration * 3 + 600)
+    print(f'memory, {duration:g} s simulated in lockstep, {run.wall:.0f} s wall (exit '
+          f'{run.code}): RSS after the warm-up (10 % of the samples) -> at the end')
+    for name in sorted(samples):
+        s = samples[name]
+        first = s[max(0, len(s) // 10)][1]
+        last = s[-1][1]
+        peak = max(r for _, r in s[len(s) // 10:])
+        print(f'  {name:10s} {first / 2**20:7.1f} MB -> {last / 2**20:7.1f} MB '
+              f'({100 * (last - first) / first:+.1f} %, peak {peak / 2**20:.1f} MB, '
+              f'{len(s)} samples)')
+
+
+def _node_name(argv: list[str]) -> Optional[str]:
+    for a in argv:
+        if a.startswith('__node:='):
+            node = a.split(':=', 1)[1]
+            ns = next((b.split(':=/', 1)[1] for b in argv if b.startswith('__ns:=')), None)
+            return f'{ns}' if ns else node
+    return None
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    """Run the chosen figures and print them."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--figures', default='lockstep,scale,latency,memory')
+    parser.add_argument('--base', default=BASE, help='the commit to compare with')
+    parser.add_argument('--repeats', type=int, default=1)
+    parser.add_argument('--scale-duration', type=float, default=40.0)
+    parser.add_argument('--latency-duration', type=float, default=60.0)
+    parser.add_argument('--memory-duration', type=float, default=3600.0)
+    parser.add_argument('--memory-period', type=float, default=5.0)
+    args = parser.parse_args(argv)
+    figures = args.figures.split(',')
+    with tempfile.TemporaryDirectory(prefix='bench-nodes-') as tmp, worktree(args.base) as base:
+        folder = Path(tmp)
+        print(f'this tree: {ROOT} (HEAD {_head(ROOT)}, uncommitted changes included); base: '
+              f'{args.base}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores')
+        if 'lockstep' in figures:
+            figure_rtf(base, folder, args.repeats, False, 120.0)
+        if 'scale' in figures:
+            figure_rtf(base, folder, args.repeats, True, args.scale_duration)
+        if 'latency' in figures:
+            figure_latency(base, folder, args.latency_duration)
+        if 'memory' in figures:
+            figure_memory(folder, args.memory_duration, args.memory_period)
+    return 0
+
+
+def _head(tree: Path) -> str:
+    return subprocess.run(['git', '-C', str(tree), 'rev-parse', '--short', 'HEAD'],
+                          capture_output=True, text=True).stdout.strip()
+
+
+if __name__ == '__main__':
+    sys.exit(main())
