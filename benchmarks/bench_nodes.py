@@ -12,15 +12,19 @@ commit this work started from), each on its own ``PYTHONPATH`` and ROS domain.
 - ``latency``: free-running at 1x (``--no-lockstep --real-time-factor 1``), a probe in this
   process stamps (``time.monotonic``) every detection, tracker update, planner decision and
   ``cmd_vel`` as it arrives. A detection's *reacting* ``cmd_vel``: the tracker's first update
-  (``tracks/events``, published at every update) arriving after the detection; then
-  the planner's first decision (``planner/status``) arriving after that update; then the
-  first ``cmd_vel`` of any pursuer arriving after that decision. The legs are printed too:
+  (``tracks/events``, published at every update) arriving after the detection; when that
+  update changed the event counts (a track appeared or gained an event: the planner replans
+  at once), the detection caused a decision: the planner's first one (``planner/status``)
+  arriving after that update; then the first ``cmd_vel`` of any pursuer arriving after that
+  decision. Printed also over every detection (most cause no decision: the next one is
+  then the 1 Hz replan). The legs are printed too:
   tracker (held to its ``update_rate`` grid), planner (replans at ``replan_rate`` or on an
   event), pursuit (its control timer), so what the cadences add is told apart from what
   the transport adds.
 - ``memory``: the RSS of every node (psutil), sampled every few wall seconds over a
   ``--memory-duration`` lockstep run of the default map (this tree only): first sample after
-  the warm-up (10 % of the run) against the last, per node.
+  the warm-up (10 % of the run) against the last, per node, and the CPU seconds each node
+  used (where the time goes).
 
 Usage: ``python benchmarks/bench_nodes.py [--figures lockstep,scale,latency,memory]``.
 """
@@ -29,7 +33,6 @@ import argparse
 import bisect
 from contextlib import contextmanager
 import itertools
-import math
 import os
 from pathlib import Path
 import statistics
@@ -178,8 +181,9 @@ class Probe:
         rclpy.init(context=self.context, domain_id=domain)
         node = Node('latency_probe', context=self.context)
         q = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        self.seen: list[tuple[float, str, float]] = []
-        """``(monotonic arrival, kind, sim stamp or -1)``: detection, track, plan, cmd."""
+        self.seen: list[tuple[float, str, object]] = []
+        """``(monotonic arrival, kind, value)``: detection, plan (their sim stamps), track (the
+        event counts), cmd (-1)."""
 
         def stamp(kind, sim_time=lambda m: -1.0):
             def on(msg):
@@ -194,7 +198,8 @@ class Probe:
             node.create_subscription(Twist, names.pursuer_topic(i, names.CMD_VEL),
                                      stamp('cmd'), q)
         # tracks/events: every tracker update publishes it (no stamp of its own).
-        node.create_subscription(Int32MultiArray, names.TRACK_EVENTS, stamp('track'), q)
+        node.create_subscription(Int32MultiArray, names.TRACK_EVENTS,
+                                 stamp('track', lambda m: tuple(m.data)), q)
         node.create_subscription(DiagnosticArray, names.PLANNER_STATUS, stamp('plan', header),
                                  q)
         self._node = node
@@ -216,24 +221,34 @@ class Probe:
         self.context.try_shutdown()
 
 
-def chain_latencies(seen: list[tuple[float, str, float]]) -> dict[str, list[float]]:
-    """Return, per leg and in total, the wall seconds of each detection's reaction chain."""
-    by_kind: dict[str, list[tuple[float, float]]] = {'detection': [], 'track': [], 'plan': [],
-                                                     'cmd': []}
-    for w, kind, t in sorted(seen):
-        by_kind[kind].append((w, t))
+def chain_latencies(seen: list[tuple[float, str, object]], caused: bool
+                    ) -> dict[str, list[float]]:
+    """Return, per leg and in total, the wall seconds of each detection's reaction chain.
 
-    def first_after(kind: str, w0: float) -> Optional[float]:
-        arrivals = by_kind[kind]
-        k = bisect.bisect_right(arrivals, (w0, math.inf))
-        return arrivals[k][0] if k < len(arrivals) else None
+    With ``caused``, only the detections whose tracker update changed the event counts (a
+    track appeared or gained an event: what the planner replans on at once); otherwise all.
+    """
+    by_kind: dict[str, list[tuple[float, object]]] = {'detection': [], 'track': [],
+                                                      'plan': [], 'cmd': []}
+    for w, kind, value in sorted(seen, key=lambda row: row[0]):
+        by_kind[kind].append((w, value))
+    times = {kind: [w for w, _ in rows] for kind, rows in by_kind.items()}
+
+    def first_after(kind: str, w0: float) -> Optional[int]:
+        k = bisect.bisect_right(times[kind], w0)
+        return k if k < len(times[kind]) else None
     legs: dict[str, list[float]] = {'tracker': [], 'planner': [], 'pursuit': [], 'total': []}
     for w, _ in by_kind['detection']:
-        w_track = first_after('track', w)
-        w_plan = first_after('plan', w_track) if w_track is not None else None
-        w_cmd = first_after('cmd', w_plan) if w_plan is not None else None
-        if w_cmd is None:
+        k = first_after('track', w)
+        tracks = by_kind['track']
+        if k is None or (caused and k > 0 and tracks[k][1] == tracks[k - 1][1]):
             continue
+        w_track = times['track'][k]
+        k_plan = first_after('plan', w_track)
+        k_cmd = first_after('cmd', times['plan'][k_plan]) if k_plan is not None else None
+        if k_cmd is None:
+            continue
+        w_plan, w_cmd = times['plan'][k_plan], times['cmd'][k_cmd]
         legs['tracker'].append(w_track - w)
         legs['planner'].append(w_plan - w_track)
         legs['pursuit'].append(w_cmd - w_plan)
@@ -262,23 +277,28 @@ def figure_latency(base: Path, folder: Path, duration: float) -> None:
         with open(out.with_suffix('.log'), 'w') as log:
             code = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env).returncode
         probe.close()
-        rows[tag] = (code, chain_latencies(probe.seen))
-    print(f'detection -> reacting cmd_vel, free-running at 1x, {duration:g} s of the default '
-          'scenario (ms: median / p99; n):')
-    for leg in ('tracker', 'planner', 'pursuit', 'total'):
-        cells = []
-        for tag in ('base', 'this'):
-            code, legs = rows[tag]
-            v = legs[leg]
-            cells.append(f'{tag} {1e3 * statistics.median(v):.1f} / {1e3 * _pct(v, 0.99):.1f} '
-                         f'(n {len(v)})' if v else f'{tag} - (exit {code})')
-        print(f'  {leg:8s} ' + ';  '.join(cells))
+        rows[tag] = (code, probe.seen)
+    for caused in (True, False):
+        which = ('detections whose update changed the event counts' if caused else
+                 'every detection')
+        print(f'detection -> reacting cmd_vel, free-running at 1x, {duration:g} s of the '
+              f'default scenario, {which} (ms: median / p99; n):')
+        legs_of = {tag: chain_latencies(seen, caused) for tag, (_, seen) in rows.items()}
+        for leg in ('tracker', 'planner', 'pursuit', 'total'):
+            cells = []
+            for tag in ('base', 'this'):
+                v = legs_of[tag][leg]
+                cells.append(f'{tag} {1e3 * statistics.median(v):.1f} / '
+                             f'{1e3 * _pct(v, 0.99):.1f} (n {len(v)})' if v else
+                             f'{tag} - (exit {rows[tag][0]})')
+            print(f'  {leg:8s} ' + ';  '.join(cells))
 
 
 def figure_memory(folder: Path, duration: float, period: float) -> None:
     """Print every node's RSS after the warm-up and at the end of a long run (this tree)."""
     scenario = scenario_file(folder, 'memory', duration)
     samples: dict[str, list[tuple[float, int]]] = {}
+    cpu: dict[str, float] = {}
 
     def watch(proc: subprocess.Popen) -> None:
         launcher = psutil.Process(proc.pid)
@@ -292,11 +312,13 @@ def figure_memory(folder: Path, duration: float, period: float) -> None:
                 try:
                     argv = child.cmdline()
                     rss = child.memory_info().rss
+                    times = child.cpu_times()
                 except (psutil.NoSuchProcess, psutil.AccessDenied):
                     continue
                 name = _node_name(argv)
                 if name is not None:
                     samples.setdefault(name, []).append((time.monotonic() - start, rss))
+                    cpu[name] = times.user + times.system
             time.sleep(period)
     run = Run(ROOT, scenario, folder / 'memory', on_nodes=lambda p: threading.Thread(
         target=watch, args=(p,), daemon=True).start(), time_limit=duration * 3 + 600)
@@ -309,7 +331,7 @@ def figure_memory(folder: Path, duration: float, period: float) -> None:
         peak = max(r for _, r in s[len(s) // 10:])
         print(f'  {name:10s} {first / 2**20:7.1f} MB -> {last / 2**20:7.1f} MB '
               f'({100 * (last - first) / first:+.1f} %, peak {peak / 2**20:.1f} MB, '
-              f'{len(s)} samples)')
+              f'{len(s)} samples; {cpu[name]:.0f} s of CPU by the last sample)')
 
 
 def _node_name(argv: list[str]) -> Optional[str]:

@@ -108,3 +108,43 @@ def test_watchdog_stops_the_robot_when_odometry_stops(ros_context):
     assert cmds[-1][0] - stopped_feeding < 2.5
     pursuit.destroy_node()
     probe.destroy_node()
+
+
+def test_running_free_a_new_plan_is_acted_on_at_once(ros_context):
+    """A plan arriving between two ticks of the control timer is answered on arrival.
+
+    The timer ticks every 10 s here, so a command within a second of the plan (and after
+    it) can only come from the plan's arrival.
+    """
+    created = time.monotonic()
+    pursuit = PursuitNode(context=ros_context, namespace='pursuer_0', parameter_overrides=[
+        Parameter('scenario', value='paper_open'), Parameter('control_rate', value=0.1)])
+    probe = Node('probe', context=ros_context)
+    odom = probe.create_publisher(Odometry, names.pursuer_topic(0, names.ODOM),
+                                  qos.SENSOR_STREAM)
+    plan = probe.create_publisher(Path, names.pursuer_topic(0, names.PLAN), qos.LATCHED_STATE)
+    cmds = []
+    probe.create_subscription(Twist, names.pursuer_topic(0, names.CMD_VEL),
+                              lambda m: cmds.append((time.monotonic(), m.linear.x,
+                                                     m.angular.z)), qos.COMMAND)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(pursuit)
+    ex.add_node(probe)
+    assert spin_until(ex, lambda: odom.get_subscription_count() and plan.get_subscription_count()
+                      and probe.count_publishers(names.pursuer_topic(0, names.CMD_VEL)),
+                      timeout=8.0)
+
+    def now():
+        return probe.get_clock().now().nanoseconds * 1e-9
+    odom.publish(cv.odometry_from_state(UnicycleState(2.5, 2.5, math.pi / 2), now(),
+                                        'pursuer_0/base_link'))
+    assert spin_until(ex, lambda: pursuit.ports.odom_stamp is not None, timeout=2.0)
+    sent = time.monotonic()
+    assert sent - created < 9.0, 'too slow to start: the timer may have ticked'
+    assert not cmds
+    plan.publish(cv.path_to_msg(now(), [(2.5, 4.0), (2.5, 6.0)]))
+    assert spin_until(ex, lambda: cmds, timeout=1.0), 'no command on the new plan'
+    # Sent after the plan, and a move (with no plan the robot holds still: zero).
+    assert cmds[0][0] > sent and (cmds[0][1], cmds[0][2]) != (0.0, 0.0)
+    pursuit.destroy_node()
+    probe.destroy_node()

@@ -55,7 +55,10 @@ class PlannerNode(Node):
         if self.get_parameter('lockstep').value:
             self.gate = StepGate(self, names.TRACKER_STEP_DONE, names.PLANNER_STEP_DONE,
                                  self._on_step)
-        self._io = connect(self, self.ports, counted_by(self.gate))
+        # Running free, a tracker update is looked at on arrival: a replan due on an event
+        # (the stage says) goes out now, not at the next tick.
+        self._io = connect(self, self.ports, counted_by(self.gate),
+                           on_taken=self._on_taken if self.gate is None else None)
         self._marker_pub = self.create_publisher(MarkerArray, names.PLAN_MARKERS,
                                                  qos.SENSOR_STREAM)
         if self.gate is None:
@@ -72,6 +75,10 @@ class PlannerNode(Node):
     def replans(self) -> int:
         """Replans done so far."""
         return self.coordinator.replans
+
+    def _on_taken(self, topic: str) -> None:
+        if topic == names.TRACK_EVENTS:
+            self._on_timer()
 
     def _on_timer(self) -> None:
         self._on_step(self.get_clock().now().nanoseconds * 1e-9)

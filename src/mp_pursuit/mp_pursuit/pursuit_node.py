@@ -6,7 +6,8 @@ part would cross one, and tracks it once close. Otherwise it follows its ``plan`
 watchdog stops the robot (zero ``cmd_vel``) when its odometry, plan or track is stale.
 With ``answer_odometry`` it answers each odometry message with one command, which the
 simulator's lockstep mode waits for; with ``wait_for_planner`` as well, it answers once the
-planner has finished that step, so that the command depends on nothing's timing. The
+planner has finished that step, so that the command depends on nothing's timing. Running
+free, it commands on its timer and at once on a new plan or target. The
 stage is :mod:`mp_pursuit.stage` bound to its topics by :mod:`mp_pursuit.ports`, its
 parameters :class:`~mp_pursuit.pursuer.PursuitConfig`'s; this node only converts.
 """
@@ -77,6 +78,9 @@ class PursuitNode(Node):
                 self, names.system_topic(self.get_namespace(), names.PLANNER_STEP_DONE), None,
                 self._on_step)
         self._answer = answer and self.gate is None
+        self._free = not answer
+        self._decisions = {names.pursuer_topic(index, names.PLAN),
+                           names.pursuer_topic(index, names.TARGET)}
         ns = self.get_namespace()
         self._io = connect(self, self.ports, counted_by(self.gate),
                              lambda topic: resolve(ns, topic), self._on_taken)
@@ -101,6 +105,10 @@ class PursuitNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_taken(self, topic: str) -> None:
+        if topic in self._decisions and self._free:
+            # Running free: a new plan or target is acted on now, not at the next tick.
+            self._on_control()
+            return
         if topic != self.ports.odom_topic:
             return
         self._odom_wall = self._wall.now().nanoseconds * 1e-9
