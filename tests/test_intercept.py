@@ -250,3 +250,26 @@ def test_detour_keeps_clear_of_other_robots():
     assert route is not None
     first = LineString([start, route[0]])
     assert first.distance(Point(robot[:2])) >= math.dist(start, robot[:2]) - 1e-6
+
+
+def test_one_point_is_the_vectorised_path_length_to_the_bit():
+    # The solver's refinement asks for one point at a time (a scalar fast path): the same
+    # numbers as the vectorised form, near and on the turning circles and inside them.
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        x, y, theta = rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-4, 4)
+        r = rng.uniform(0.1, 2.0)
+        for turn in (1, -1):
+            cx, cy = x - turn * r * math.sin(theta), y + turn * r * math.cos(theta)
+            a = rng.uniform(-math.pi, math.pi, 8)
+            rho = np.concatenate([rng.uniform(0.0, 3.0 * r, 4), [r, r * (1 + 1e-15),
+                                                                 r * (1 - 1e-15), 0.0]])
+            px, py = cx + rho * np.cos(a), cy + rho * np.sin(a)
+            px = np.append(px, x)  # the pursuer itself (straight ahead: psi 0)
+            py = np.append(py, y)
+            length, psi = path_length(x, y, theta, r, turn, px, py)
+            for k in range(len(px)):
+                one = path_length(x, y, theta, r, turn, float(px[k]), float(py[k]))
+                assert float(one[0]).hex() == float(length[k]).hex()
+                assert (math.isnan(one[1]) and math.isnan(psi[k])) or \
+                    float(one[1]).hex() == float(psi[k]).hex()

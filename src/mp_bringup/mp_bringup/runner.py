@@ -109,19 +109,21 @@ def run_in_process(scenario: Scenario, configs: StageConfigs = StageConfigs(),
                    on_step: Optional[Callable[[float], None]] = None,
                    on_stage: Optional[StageHook] = None,
                    link: Optional[FaultyLink] = None,
-                   keep: Optional[Callable[[str], bool]] = None) -> RunData:
+                   keep: Optional[Callable[[str], bool]] = None,
+                   deferred: bool = True) -> RunData:
     """Run ``scenario`` to its end and return what a recorder would have seen.
 
     ``on_step(t)`` is called after every step (a progress bar), ``on_stage`` after every
     stage's step (``sim``, ``tracker``, ``planner``, ``pursuit_<i>``: a benchmark's timer).
     ``link`` faults the messages (:mod:`mp_bringup.faults`), ``keep(topic)`` picks what is
-    recorded (:class:`Bus`).
+    recorded (:class:`Bus`). ``deferred`` (the default) passes
+    :class:`mp_msgs_py.conversions.Deferred` messages: the same values as rclpy messages
+    (which ``deferred=False`` passes, as the nodes do), built only if read as messages.
     """
-    # Deferred messages: the same values as rclpy messages, built only if read as messages.
-    sim = SimPorts(scenario, configs.sim, deferred=True)
-    tracker = TrackerPorts(scenario, configs.tracker, deferred=True)
-    planner = PlannerPorts(scenario, configs.planner, deferred=True)
-    pursuits = [PursuitPorts(scenario, i, configs.pursuit, deferred=True)
+    sim = SimPorts(scenario, configs.sim, deferred=deferred)
+    tracker = TrackerPorts(scenario, configs.tracker, deferred=deferred)
+    planner = PlannerPorts(scenario, configs.planner, deferred=deferred)
+    pursuits = [PursuitPorts(scenario, i, configs.pursuit, deferred=deferred)
                 for i in range(len(scenario.pursuers))]
     # The lockstep chain's order after the sim.
     chain = [('tracker', tracker), ('planner', planner),

@@ -60,7 +60,8 @@ _NS = 1_000_000_000
 class Deferred:
     """A message of the in-process runner, built only if something reads its fields.
 
-    It holds its encoder and the encoder's arguments. A decoder given one reads it without
+    It holds its encoder and the encoder's arguments, which must not change afterwards (a
+    real message is a copy of them when it is made). A decoder given one reads it without
     building it, through the same arithmetic as encoding then decoding (the same value to
     the last bit: :data:`_ROUND_TRIPS`), once per message whoever reads it; any other
     access (a field, a recorder) gets the real message, built once (:attr:`msg`).

@@ -87,7 +87,9 @@ class PlannerPorts:
                   for i in range(self._n)),
                 *((names.pursuer_topic(i, names.TARGET), Int32(data=c.targets[i]))
                   for i in range(self._n)),
-                (names.PLANNER_STATUS, self._encode(cv.status_to_msg, t, c.modes, c.targets))]
+                # Copies: the coordinator's own dicts change at its decisions.
+                (names.PLANNER_STATUS, self._encode(cv.status_to_msg, t, dict(c.modes),
+                                                    dict(c.targets)))]
 
     def step(self, t: float) -> Outbox:
         """Replan if due at ``t``; return the plans, changed modes and targets, the status."""

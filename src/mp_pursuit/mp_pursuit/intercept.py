@@ -60,8 +60,11 @@ def path_length(x: float, y: float, theta: float, r: float, turn: int, px: np.nd
                 py: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(L, psi)`` of the turn-then-straight path to points (px, py) (inf inside).
 
-    Vectorised over the points.
+    Vectorised over the points; one point (floats) is the solver's refinement step, done with
+    the same numpy functions on scalars (the same values) without the arrays' overhead.
     """
+    if isinstance(px, float) and isinstance(py, float):
+        return _point_length(x, y, theta, r, turn, px, py)
     cx, cy = turn_centre(x, y, theta, r, turn)
     dx, dy = np.asarray(px) - cx, np.asarray(py) - cy
     d = np.hypot(dx, dy)
@@ -75,6 +78,24 @@ def path_length(x: float, y: float, theta: float, r: float, turn: int, px: np.nd
     psi = np.where(psi > TWO_PI - 1e-9, 0.0, psi)
     length = np.where(d >= r, r * psi + straight, np.inf)
     return length, np.where(d >= r, psi, np.nan)
+
+
+def _point_length(x: float, y: float, theta: float, r: float, turn: int, px: float,
+                  py: float) -> tuple[float, float]:
+    cx, cy = turn_centre(x, y, theta, r, turn)
+    dx, dy = px - cx, py - cy
+    d = np.hypot(dx, dy)
+    if not d >= r:  # inside the circle (or not a number): no such path
+        return math.inf, math.nan
+    straight = np.sqrt(np.maximum(d * d - r * r, 0.0))
+    beta = np.arctan2(dy, dx)
+    start = theta - turn * 0.5 * math.pi
+    # d >= r > 0: r / d is in (0, 1], the clip of the vectorised form changes nothing.
+    touch = beta - turn * np.arccos(r / d)
+    psi = np.mod(turn * (touch - start), TWO_PI)
+    if psi > TWO_PI - 1e-9:
+        psi = 0.0
+    return r * psi + straight, psi
 
 
 def _gradient(x, y, theta, r, turn, px, py) -> tuple[float, float]:
