@@ -6,7 +6,8 @@
 The code at ``--base`` (a git worktree made under /tmp if there is none) and this tree run
 in turns, one child process each, in the same script run, so that both see the same load
 on a shared machine; each figure is the median of ``--repeats`` turns, and the ratio is
-base over this tree. Figures:
+base over this tree; each is printed by wall time and by the child's CPU time (less
+sensitive to other processes on a loaded machine). Figures:
 
 - ``runner``: the in-process runner on the default scenario, start-up excluded: a 120 s run
   minus a 1 s run in one process, as real-time factor (simulated seconds per wall second);
@@ -30,6 +31,7 @@ import argparse
 import json
 import os
 from pathlib import Path
+import resource
 import statistics
 import subprocess
 import sys
@@ -49,12 +51,13 @@ from mp_bringup.runner import run_in_process
 from mp_msgs_py.scenario import load_scenario, parse_scenario
 arg = json.loads(sys.argv[1])
 sc = load_scenario('paper') if arg['tree'] is None else parse_scenario(arg['tree'], '<team>')
-walls = {}
+walls, cpus = {}, {}
 for d in (1.0, sc.duration):
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     run = run_in_process(replace(sc, duration=d))
-    walls[d] = time.perf_counter() - start
+    walls[d], cpus[d] = time.perf_counter() - start, time.process_time() - cpu
 print(json.dumps({'value': (sc.duration - 1.0) / (walls[sc.duration] - walls[1.0]),
+                  'cpu': (sc.duration - 1.0) / (cpus[sc.duration] - cpus[1.0]),
                   'run': [[(c.stamp, c.pursuer, c.target_id) for c in run.captures],
                           len(run.detections)]}))
 """
@@ -68,7 +71,7 @@ from mp_planner.stage import PlannerConfig
 sc = parse_scenario(json.loads(sys.argv[1])['tree'], '<team>')
 config = PlannerConfig(strategy='paper')
 (x0, y0), (x1, y1) = sc.boundary[0], sc.boundary[2]
-walls = []
+walls, cpus = [], []
 for _ in range(3):
     c = Coordinator(sc, config)
     for i, p in enumerate(sc.pursuers):
@@ -80,10 +83,11 @@ for _ in range(3):
                                   (0.01, 0.0, 0.0, 0.01), (1e-3, 0.0, 0.0, 1e-3)), False)
         events[j] = config.hypothesis_events
     c.set_events(events)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     d = c.replan(10.0)
     walls.append(time.perf_counter() - start)
-print(json.dumps({'value': sorted(walls)[1] * 1000.0,
+    cpus.append(time.process_time() - cpu)
+print(json.dumps({'value': sorted(walls)[1] * 1000.0, 'cpu': sorted(cpus)[1] * 1000.0,
                   'run': [d.hypotheses, sorted(d.modes.items()), sorted(
                       (i, [list(map(float, w)) for w in p]) for i, p in d.plans.items())]}))
 """
@@ -95,8 +99,9 @@ from mp_bringup.strategies import DEFAULT_STRATEGIES
 from mp_bringup.suites import SUITES
 n = json.loads(sys.argv[1])['scenarios']
 jobs = make_jobs([SUITES['default']], DEFAULT_STRATEGIES, n)
+cpu = time.process_time()
 rows = [run_job(j) for j in jobs]
-print(json.dumps({'value': sum(r['wall'] for r in rows),
+print(json.dumps({'value': sum(r['wall'] for r in rows), 'cpu': time.process_time() - cpu,
                   'run': [{k: v for k, v in r.items() if k not in ('wall', 'commit')}
                           for r in rows]}))
 """
@@ -133,15 +138,18 @@ def child(code: str, arg: dict, env: dict) -> dict:
 def whole(arg: dict, env: dict) -> dict:
     """Time ``marco_polo --in-process --no-animation`` (start-up and figure included)."""
     with tempfile.TemporaryDirectory() as tmp:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         start = time.perf_counter()
         proc = subprocess.run([sys.executable, '-m', 'mp_bringup.launcher', '--in-process',
                                '--no-animation', '--output', str(Path(tmp) / 'out')],
                               env=env, cwd='/tmp', capture_output=True, text=True)
         wall = time.perf_counter() - start
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
         if proc.returncode:
             raise RuntimeError(proc.stdout[-2000:] + proc.stderr[-2000:])
         summary = (Path(tmp) / 'out' / 'summary.json').read_text()
-    return {'value': wall, 'run': summary}
+    return {'value': wall, 'cpu': cpu, 'run': summary}
 
 
 def main() -> None:
@@ -177,18 +185,24 @@ def main() -> None:
     for name in args.only.split(','):
         label, unit, measure, higher = figures[name]
         values: dict[str, list] = {'base': [], 'this': []}
+        cpus: dict[str, list] = {'base': [], 'this': []}
         runs: dict[str, object] = {}
         for _ in range(args.repeats):
             for which, env in trees.items():
                 out = measure(env)
                 values[which].append(out['value'])
+                cpus[which].append(out['cpu'])
                 runs[which] = out['run']
         b, t = (statistics.median(values[k]) for k in ('base', 'this'))
         gain = t / b if higher else b / t
+        cb, ct = (statistics.median(cpus[k]) for k in ('base', 'this'))
+        cpu_gain = ct / cb if higher else cb / ct
         same = 'the same' if runs['base'] == runs['this'] else 'DIFFERENT'
         print(f'{label}: base {b:.3g} {unit}, this {t:.3g} {unit}: {gain:.2f}x faster '
               f'(runs {same}; turns: base {[round(v, 3) for v in values["base"]]}, '
               f'this {[round(v, 3) for v in values["this"]]})', flush=True)
+        print(f'   by CPU time: base {cb:.3g} {unit}, this {ct:.3g} {unit}: {cpu_gain:.2f}x',
+              flush=True)
         if name == 'suite':
             print(f'   extrapolated to the suite (100 scenarios, 2 workers): base '
                   f'{b * 100 / args.suite_scenarios / 2 / 60:.1f} min, this '
