@@ -61,9 +61,10 @@ tree = json.loads(sys.argv[1])
 sc = parse_scenario(tree, '<team>')
 out = {}
 for d in (1.0, sc.duration):
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     run = run_in_process(replace(sc, duration=d))
     out[str(d)] = time.perf_counter() - start
+    out['cpu ' + str(d)] = time.process_time() - cpu
 out['captures'] = len(run.captures)
 out['detections'] = len(run.detections)
 print(json.dumps(out))
@@ -81,14 +82,20 @@ def multi_process(tree: dict) -> float:
     """Return the nodes' wall seconds per simulated second (launcher, 1 s run subtracted)."""
     walls = []
     for duration in (1.0, tree['simulation']['duration']):
-        t = {**tree, 'simulation': {**tree['simulation'], 'duration': duration}}
+        arrivals = tree['targets']['random']
+        t = {**tree, 'simulation': {**tree['simulation'], 'duration': duration},
+             'targets': {**tree['targets'], 'random': {
+                 **arrivals, 't_end': min(arrivals['t_end'], duration)}}}
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / 'team.yaml'
             path.write_text(yaml.safe_dump(t))
             start = time.perf_counter()
-            subprocess.run([sys.executable, '-m', 'mp_bringup.launcher', str(path),
-                            '--no-animation', '--output', str(Path(tmp) / 'out')],
-                           capture_output=True, text=True, check=True, timeout=3600)
+            proc = subprocess.run([sys.executable, '-m', 'mp_bringup.launcher', '--scenario',
+                                   str(path), '--no-animation', '--output',
+                                   str(Path(tmp) / 'out')],
+                                  capture_output=True, text=True, timeout=3600)
+            if proc.returncode:
+                raise RuntimeError(proc.stdout[-2000:] + proc.stderr[-2000:])
             walls.append(time.perf_counter() - start)
     return (walls[1] - walls[0]) / (tree['simulation']['duration'] - 1.0)
 
@@ -103,14 +110,15 @@ def main() -> None:
     args = parser.parse_args()
     rows = []
     print(f'{"size":>7} {"map":>8} {"s per sim s":>12} {"x real time":>12} '
-          f'{"captures":>9} {"detections":>10}')
+          f'{"CPU s per sim s":>16} {"captures":>9} {"detections":>10}')
     for p, n in parse_sizes(args.sizes):
         tree = team_tree(p, n, args.duration)
         r = in_process(tree)
         per = (r[str(args.duration)] - r['1.0']) / (args.duration - 1.0)
+        cpu = (r[f'cpu {args.duration}'] - r['cpu 1.0']) / (args.duration - 1.0)
         side = tree['workspace']['boundary'][1][0]
         rows.append((p, n, per))
-        print(f'{p:>3}x{n:<3} {side:>6.1f} m {per:>12.4f} {1.0 / per:>12.1f} '
+        print(f'{p:>3}x{n:<3} {side:>6.1f} m {per:>12.4f} {1.0 / per:>12.1f} {cpu:>16.4f} '
               f'{r["captures"]:>9} {r["detections"]:>10}', flush=True)
     procs = []
     for p, n in parse_sizes(args.processes):
