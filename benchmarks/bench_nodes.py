@@ -35,6 +35,7 @@ from contextlib import contextmanager
 import itertools
 import os
 from pathlib import Path
+import re
 import statistics
 import subprocess
 import sys
@@ -133,11 +134,31 @@ def rtf(tree: Path, folder: Path, tag: str, long: Path, short: Path, duration: f
                          f'{a.out}.log')
             continue
         walls.append((a.wall, b.wall))
+        inner = in_run_rtf(a.log)
+        if inner is not None:
+            notes.append(f'{tag}: in the long run, from the first target entering to the end: '
+                         f'{inner:.2f}x')
     if not walls:
         return None, notes
     diff = statistics.median(a - b for a, b in walls)
     notes.append(f'{tag}: walls ' + ', '.join(f'{a:.1f} s - {b:.1f} s' for a, b in walls))
     return (duration - 10.0) / diff if diff > 0 else None, notes
+
+
+_SIM_LINE = re.compile(r'\[sim\s*\] \[INFO\] \[(?P<wall>[\d.]+)\] \[sim\]: '
+                       r'(?:target_\d+ entered S|finished:) (?:at )?t=(?P<t>[\d.]+) s')
+
+
+def in_run_rtf(log: str) -> Optional[float]:
+    """Return sim seconds per wall second between the sim's first target entry and its end.
+
+    Read from the sim's own log lines (their wall stamps), so start-up never counts: a
+    second figure next to the difference of two runs, whose start-ups vary under load.
+    """
+    marks = [(float(m['wall']), float(m['t'])) for m in _SIM_LINE.finditer(log)]
+    if len(marks) < 2 or marks[-1][0] <= marks[0][0]:
+        return None
+    return (marks[-1][1] - marks[0][1]) / (marks[-1][0] - marks[0][0])
 
 
 def _fmt(x: Optional[float], unit: str = 'x') -> str:

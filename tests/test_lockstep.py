@@ -109,8 +109,8 @@ def test_a_repeated_notice_is_passed_on_and_a_restart_runs_again(ros_context, ex
     upstream = Node('upstream', context=ros_context)
     notice = upstream.create_publisher(Header, 'up/step_done', qos.LOCKSTEP)
     stage = Node('stage', context=ros_context)
-    ran = []
-    StepGate(stage, 'up/step_done', 'stage/step_done', ran.append)
+    ran, after = [], []
+    StepGate(stage, 'up/step_done', 'stage/step_done', ran.append, after.append)
     done = []
     upstream.create_subscription(Header, 'stage/step_done',
                                  lambda m: done.append(cv.time_from_msg(m.stamp)),
@@ -126,5 +126,6 @@ def test_a_repeated_notice_is_passed_on_and_a_restart_runs_again(ros_context, ex
     # Repeats of the last step are passed on; an earlier step is a new run (a restarted
     # sim), which runs again rather than stall the chain.
     assert ran == [0.0, 0.05, 0.0] and done == [0.0, 0.0, 0.05, 0.05, 0.0]
+    assert after == ran  # once per step run, never for a repeated notice
     upstream.destroy_node()
     stage.destroy_node()

@@ -27,9 +27,12 @@ class StepGate:
     """Calls ``on_step(t)`` for each step ``t`` its upstream finished, in order."""
 
     def __init__(self, node: Node, upstream: str, done: Optional[str],
-                 on_step: Callable[[float], None]):
+                 on_step: Callable[[float], None],
+                 after: Optional[Callable[[float], None]] = None):
+        """``after(t)`` runs once step ``t``'s notice is out: work no later stage waits for."""
         self._node = node
         self._on_step = on_step
+        self._after = after
         self._steps: deque[float] = deque()
         self._taken = 0
         self._mark = 0
@@ -86,6 +89,8 @@ class StepGate:
         self.steps_run += 1
         if self._done_pub is not None:
             self._done_pub.publish(step_done(t))
+        if self._after is not None:
+            self._after(t)
         if self._steps:
             self._arm()
 

@@ -53,8 +53,10 @@ class PlannerNode(Node):
         self.coordinator = self.ports.stage.coordinator
         self.gate = None
         if self.get_parameter('lockstep').value:
+            # Markers after the notice: the pursuits do not wait for them.
             self.gate = StepGate(self, names.TRACKER_STEP_DONE, names.PLANNER_STEP_DONE,
-                                 self._on_step)
+                                 self._on_step, self._draw)
+        self._drawing: Optional[Decision] = None
         # Running free, a tracker update is looked at on arrival: a replan due on an event
         # (the stage says) goes out now, not at the next tick.
         self._io = connect(self, self.ports, counted_by(self.gate),
@@ -92,10 +94,17 @@ class PlannerNode(Node):
         decision = self.ports.last
         for note in decision.notes:
             self.get_logger().info(note)
-        self._marker_pub.publish(self._markers(decision))
+        self._drawing = decision
+        if self.gate is None:
+            self._draw(t)
         self.get_logger().info(f'replan {self.replans}: {1e3 * (time.perf_counter() - start):.1f}'
                                f' ms, {decision.hypotheses} hypotheses, {len(self.assigned)} '
                                'pursuing', throttle_duration_sec=10.0)
+
+    def _draw(self, t: float) -> None:
+        if self._drawing is not None:
+            self._marker_pub.publish(self._markers(self._drawing))
+            self._drawing = None
 
     def _markers(self, decision: Decision) -> MarkerArray:
         markers = MarkerArray()

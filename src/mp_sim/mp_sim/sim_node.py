@@ -304,6 +304,11 @@ class SimNode(Node):
                      f'{col.y:.2f}), t={col.stamp:.2f} s: stopped')
         for tid in out.entered:
             log.info(f'target_{tid} entered S at t={t:.2f} s')
+        # Last of the step's state (the lockstep chain starts here); the markers, which no
+        # stage reads, while the chain runs.
+        self.master.notify(t, self._now())
+        if self.cfg.lockstep:
+            self.master.begin(self._controllers(), self._now())
         rate = self.cfg.marker_rate
         if rate > 0.0 and t >= self._next_marker - 1e-9:
             self._next_marker = t + 1.0 / rate
@@ -311,10 +316,6 @@ class SimNode(Node):
             self._marker_pub.publish(robots_markers(
                 t, out.pursuers, [p.sensor_radius for p in sc.pursuers],
                 [p.platform_side for p in sc.pursuers], out.targets, lifetime=2.0 / rate))
-        # Last: everything of this step has been published (the lockstep chain starts here).
-        self.master.notify(t, self._now())
-        if self.cfg.lockstep:
-            self.master.begin(self._controllers(), self._now())
 
     def _finish(self) -> None:
         w = self.world

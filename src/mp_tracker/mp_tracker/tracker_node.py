@@ -45,8 +45,10 @@ class TrackerNode(Node):
         self.tracker = self.ports.stage.tracker
         self.gate = None
         if self.get_parameter('lockstep').value:
+            # Markers after the notice: the planner does not wait for them.
             self.gate = StepGate(self, names.SIM_STEP_DONE, names.TRACKER_STEP_DONE,
-                                 self._on_step)
+                                 self._on_step, self._draw)
+        self._drawing: Optional[float] = None
         self._io = connect(self, self.ports, counted_by(self.gate))
         self._marker_pub = self.create_publisher(MarkerArray, names.TRACK_MARKERS,
                                                  qos.SENSOR_STREAM)
@@ -66,7 +68,14 @@ class TrackerNode(Node):
         self._io.publish(box)
         for note in self.ports.last.notes:
             self.get_logger().info(note)
-        self._marker_pub.publish(self._markers(t))
+        self._drawing = t
+        if self.gate is None:
+            self._draw(t)
+
+    def _draw(self, t: float) -> None:
+        if self._drawing is not None:
+            self._marker_pub.publish(self._markers(self._drawing))
+            self._drawing = None
 
     def _markers(self, now: float) -> MarkerArray:
         markers = MarkerArray()
