@@ -10,7 +10,8 @@ the run, P_d 0.9 and 0.5 false alarms per second per sensor. In process: the sec
 in-process runner per simulated second, start-up excluded (a ``--duration`` run minus a
 1 s run of the same scenario, in one process). With ``--processes``: the same for the
 nodes through the launcher (``marco_polo --no-animation``, the run's wall time minus a 1 s
-run's). The figure plots both against P x T.
+run's). The figure plots them (and the in-process CPU seconds, which the load of a shared
+machine moves less) against P x T.
 """
 
 import argparse
@@ -117,20 +118,24 @@ def main() -> None:
         per = (r[str(args.duration)] - r['1.0']) / (args.duration - 1.0)
         cpu = (r[f'cpu {args.duration}'] - r['cpu 1.0']) / (args.duration - 1.0)
         side = tree['workspace']['boundary'][1][0]
-        rows.append((p, n, per))
+        rows.append((p, n, per, cpu))
         print(f'{p:>3}x{n:<3} {side:>6.1f} m {per:>12.4f} {1.0 / per:>12.1f} {cpu:>16.4f} '
               f'{r["captures"]:>9} {r["detections"]:>10}', flush=True)
     procs = []
     for p, n in parse_sizes(args.processes):
         per = multi_process(team_tree(p, n, args.duration))
-        procs.append((p, n, per))
+        procs.append((p, n, per, math.nan))
         print(f'{p:>3}x{n:<3} nodes (launcher): {per:.3f} s per sim s, '
               f'{1.0 / per:.2f}x real time', flush=True)
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for label, data, marker in (('in process', rows, 'o'), ('nodes (launcher)', procs, 's')):
+    # A wall time minus a start-up's can come out <= 0 on a loaded machine: not drawn.
+    series = (('in process, wall', rows, 2, 'o'), ('in process, CPU', rows, 3, 'x'),
+              ('nodes (launcher), wall', procs, 2, 's'))
+    for label, data, col, marker in series:
+        data = [(r[0], r[1], r[col]) for r in data if r[col] > 0.0]
         if data:
             ax.plot([p * n for p, n, _ in data], [s for _, _, s in data], marker=marker,
                     linestyle='', label=label)
@@ -142,7 +147,7 @@ def main() -> None:
     ax.set_xscale('log')
     ax.set_yscale('log')
     ax.set_xlabel('pursuers x targets')
-    ax.set_ylabel('wall seconds per simulated second')
+    ax.set_ylabel('seconds per simulated second')
     ax.set_title(f'Time per simulated second ({args.duration:g} s runs, start-up excluded)')
     ax.legend()
     fig.tight_layout()
