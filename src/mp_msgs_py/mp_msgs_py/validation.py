@@ -176,11 +176,17 @@ class Latest:
 
     A state (a pose, a track estimate, a plan) must never be rolled back by a message that
     overtook nothing but arrived late: a stage keeps the newest it has. Equal stamps are a
-    repeat (harmless for a state) unless ``strict`` (a plan re-sent would restart it).
+    repeat (harmless for a state) unless ``strict`` (a plan re-sent would restart it). A
+    source silent for ``horizon`` seconds (a track that ended) is forgotten, so that a long
+    run keeps only its live ones; a state that old is of no use to any stage anyway (their
+    timeouts are at most 600 s).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, horizon: float = 600.0) -> None:
         self._stamps: dict = {}
+        self._horizon = horizon
+        self._newest = -math.inf
+        self._prune_at = 64
 
     def check(self, key: object, what: str, t: float, strict: bool = False) -> None:
         """Raise :class:`MessageError` if ``t`` is older than the newest taken for ``key``."""
@@ -189,3 +195,12 @@ class Latest:
             raise MessageError(f'{what} stamped {t:.3f} s, not newer than the latest taken '
                                f'({last:.3f} s): late or reordered')
         self._stamps[key] = t
+        self._newest = max(self._newest, t)
+        if len(self._stamps) > self._prune_at:  # amortised: the size doubles in between
+            old = self._newest - self._horizon
+            self._stamps = {k: s for k, s in self._stamps.items() if s >= old}
+            self._prune_at = max(64, 2 * len(self._stamps))
+
+    def __len__(self) -> int:
+        """Return the number of sources remembered."""
+        return len(self._stamps)

@@ -120,6 +120,10 @@ class Pursuer:
     def command(self, now: float, stamp: float, s: UnicycleState) -> Command:
         """Return the command at ``now`` for the state ``s`` measured at ``stamp``."""
         cfg = self.config
+        # A track older than track_timeout is never pursued (_pursue): forgotten, so that a
+        # long run does not keep every track it ever saw.
+        for tid in [tid for tid, tr in self.tracks.items() if now - tr.stamp > cfg.track_timeout]:
+            del self.tracks[tid]
         if now - stamp > cfg.odom_timeout:
             return Command(0.0, 0.0, stopped=f'odometry {now - stamp:.2f} s old')
         self._goal = None

@@ -16,7 +16,9 @@ a track keeps its id from its first detection. Detections may come in any order 
 repeated: a repeat is dropped, and each instant and sensor is associated once.
 """
 
+from collections import deque
 from dataclasses import dataclass
+import math
 from typing import Iterable, Sequence
 
 from mp_msgs_py.config import ConfigError, param, StageConfig
@@ -28,6 +30,12 @@ from mp_tracker.initiator import Initiator
 from mp_tracker.track import instant, Track, TrackModel
 
 TENTATIVE, PARTIAL, CONFIRMED = 'tentative', 'partial', 'confirmed'
+REPEATS_KEPT = 30.0
+"""Seconds (sim time) a detection is remembered so that a repeat of it is dropped; the
+stage's ports refuse detections stamped further than 10 s from now (``ports.WINDOW``)."""
+DELETED_KEPT = 100
+"""The last deleted tracks kept for inspection (``Tracker.deleted``): a run of hours must
+not keep every track it ever had."""
 
 
 @dataclass(frozen=True)
@@ -97,9 +105,10 @@ class Tracker:
             config.tentative_timeout, config.exit_margin, config.support_base,
             config.support_per_detection, config.support_max)
         self.tracks: dict[int, Track] = {}
-        self.deleted: list[Track] = []
+        self.deleted: deque[Track] = deque(maxlen=DELETED_KEPT)
         self.confirmed_at: dict[int, float] = {}
         self._seen: set = set()
+        self._seen_pruned = -math.inf
 
     def status(self, track: Track) -> str:
         """Return a track's status."""
@@ -140,6 +149,11 @@ class Tracker:
         for track in out:
             del self.tracks[track.track_id]
         self.deleted += out
+        # A run of hours must not grow with its length: a detection is remembered only as
+        # long as a repeat of it could arrive.
+        if now - self._seen_pruned > 0.5 * REPEATS_KEPT:
+            self._seen = {key for key in self._seen if key[1] >= now - REPEATS_KEPT}
+            self._seen_pruned = now
         return out
 
     def by_status(self, status: str) -> list[Track]:
