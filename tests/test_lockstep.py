@@ -11,7 +11,7 @@ from std_msgs.msg import Header
 
 from mp_msgs_py import conversions as cv, qos
 from mp_msgs_py.cadence import Cadence
-from mp_msgs_py.lockstep import step_done, StepGate
+from mp_msgs_py.lockstep import step_done, StepGate, StepMaster
 
 
 @pytest.mark.parametrize('dt,period', [(0.05, 0.1), (0.05, 1.0), (0.1, 0.3), (0.01, 0.07)])
@@ -129,3 +129,32 @@ def test_a_repeated_notice_is_passed_on_and_a_restart_runs_again(ros_context, ex
     assert after == ran  # once per step run, never for a repeated notice
     upstream.destroy_node()
     stage.destroy_node()
+
+
+class _Notices:
+    """A node stand-in for StepMaster: keeps the step times it publishes."""
+
+    def __init__(self):
+        self.sent: list[float] = []
+
+    def create_publisher(self, msg_type, topic, qos_profile):
+        return self
+
+    def publish(self, msg):
+        self.sent.append(cv.time_from_msg(msg.stamp))
+
+
+def test_the_sim_renotices_only_until_the_chain_has_answered_once():
+    node = _Notices()
+    master = StepMaster(node, 'sim/step_done', timeout=5.0, renotice=1.0)
+    master.notify(0.0, now=0.0)
+    master.begin({0, 1}, now=0.0)
+    assert not master.ready(0.5) and node.sent == [0.0]
+    assert not master.ready(1.5) and node.sent == [0.0, 0.0]  # discovery: noticed again
+    assert not master.answered(0) and master.answered(1) and master.ready(1.6)
+    master.notify(0.05, now=2.0)
+    master.begin({0, 1}, now=2.0)
+    for now in (3.5, 5.0, 6.9):  # a slow step once all were found: waited for, not repeated
+        assert not master.ready(now)
+    assert node.sent == [0.0, 0.0, 0.05] and master.timeouts == 0
+    assert master.ready(7.1) and master.timeouts == 1 and master.timed_out == [(0.05, [0, 1])]

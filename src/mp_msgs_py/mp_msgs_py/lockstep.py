@@ -110,9 +110,12 @@ class StepMaster:
 
     After publishing a step the sim calls :meth:`begin` with the answerers it expects (the
     pursuits that publish ``cmd_vel``); :meth:`answered` marks one; :meth:`ready` says
-    whether the sim may step. A notice nobody answered within ``renotice`` wall seconds is
-    published again (a stage may have missed it while still discovering its neighbours;
-    stages that already ran the step pass it on, never rerun it). After ``timeout`` wall
+    whether the sim may step. Until a step has been answered by all, a notice nobody
+    answered within ``renotice`` wall seconds is published again (a stage may have missed it
+    while still discovering its neighbours; stages that already ran the step pass it on,
+    never rerun it); once the whole chain has answered, its topics are matched and reliable,
+    so a slow step is waited for, not renoticed (a repeat would only add notices to the
+    bag). After ``timeout`` wall
     seconds the sim steps anyway: counted in ``timeouts`` (and the run is then degraded).
     """
 
@@ -129,6 +132,8 @@ class StepMaster:
         self._since = 0.0
         self._noticed = 0.0
         self._t = 0.0
+        self.discovered = False
+        """Whether some step was answered by every answerer (renotices stop then)."""
 
     def notify(self, t: float, now: float) -> None:
         """Publish that step ``t`` is finished (the chain starts from it)."""
@@ -144,6 +149,8 @@ class StepMaster:
         if index not in self.awaiting:
             return False
         self.awaiting.discard(index)
+        if not self.awaiting:
+            self.discovered = True
         return not self.awaiting
 
     def ready(self, now: float) -> bool:
@@ -151,7 +158,7 @@ class StepMaster:
         if not self.awaiting:
             return True
         if now - self._since < self.timeout:
-            if now - self._noticed > self.renotice:
+            if not self.discovered and now - self._noticed > self.renotice:
                 self.notify(self._t, now)
             return False
         self.timeouts += 1
