@@ -19,15 +19,16 @@ workspace:
 
 # Unicycle pursuers: pose [x, y, theta], square platform side, disc sensor radius,
 # input bounds |v| <= v_max (m/s), |w| <= w_max (rad/s). The positions maximise P_S^2 with
-# platforms at least 2 m apart (`place_sensors paper --seed 1 --margin 2.0`: 0.298; the
-# hand placement they replace reached 0.152). Without the margin the optimum piles three
-# sensors into one corner and two into another (0.38), as the design notes warn.
+# platforms at least 2 m apart (`place_sensors paper --seed 1 --margin 2.0`: 0.319, the
+# same from seeds 2 and 3 in other corners; the hand placement of the first version reached
+# 0.152). Without the margin the optimum piles three sensors into one corner and two into
+# another (0.391), as the design notes warn.
 pursuers:
-  - {pose: [8.592, 1.648, 3.1416], platform_side: 0.25, sensor_radius: 1.5, v_max: 0.5, w_max: 1.0}
-  - {pose: [4.203, 3.024, 0.0], platform_side: 0.25, sensor_radius: 1.25, v_max: 0.5, w_max: 1.0}
-  - {pose: [9.099, 4.173, 3.1416], platform_side: 0.25, sensor_radius: 1.0, v_max: 0.5, w_max: 1.0}
-  - {pose: [6.714, 4.820, 1.5708], platform_side: 0.25, sensor_radius: 1.0, v_max: 0.5, w_max: 1.0}
-  - {pose: [5.203, 0.887, 1.5708], platform_side: 0.25, sensor_radius: 1.0, v_max: 0.5, w_max: 1.0}
+  - {pose: [7.154, 4.253, 3.1416], platform_side: 0.25, sensor_radius: 1.5, v_max: 0.5, w_max: 1.0}
+  - {pose: [6.692, 0.790, 0.0], platform_side: 0.25, sensor_radius: 1.25, v_max: 0.5, w_max: 1.0}
+  - {pose: [9.472, 3.259, 3.1416], platform_side: 0.25, sensor_radius: 1.0, v_max: 0.5, w_max: 1.0}
+  - {pose: [5.128, 2.552, 1.5708], platform_side: 0.25, sensor_radius: 1.0, v_max: 0.5, w_max: 1.0}
+  - {pose: [9.042, 0.943, 1.5708], platform_side: 0.25, sensor_radius: 1.0, v_max: 0.5, w_max: 1.0}
 
 # Evaders: straight lines at constant velocity, speeds in [v_min, v_max] (v_max must be
 # below every pursuer's v_max). Scripted entries: time, point on the boundary, inward
