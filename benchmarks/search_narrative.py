@@ -16,7 +16,9 @@ The criteria, cheapest first:
    in S, passes through exactly two discs of the standing sensors, each pass an event by
    the tracker's rule (:mod:`mp_tracker.events`), and stays in S at least ``--lead`` seconds
    after the second pass (time to observe it, confirm it and catch it). Two events make a
-   hypothesis, not a track (``k_confirm`` is 3), so a sensor must move to observe it.
+   hypothesis, not a track (``k_confirm`` is 3), so a sensor must move to observe it. And
+   it passes no standing platform closer than the capture threshold plus the platform's
+   side: a target that walks into a standing sensor is caught without a pursuit.
 2. The full run (:func:`mp_bringup.runner.run_in_process`, the scenario's strategy, paper)
    of a pair, the i-th candidate of each slot together: both targets captured, each by a
    different pursuer, no collision, and the narrative in order, as
@@ -57,11 +59,11 @@ def rounded(x: float, y: float, heading: float, speed: float) -> tuple:
     return round(x, 3), round(y, 3), round(heading, 4), round(speed, 3)
 
 
-def line_events(sc: Scenario, t_enter: float, entry: tuple) -> tuple[int, float]:
-    """Return the events a straight line makes with the standing sensors, and its lead.
+def line_events(sc: Scenario, t_enter: float, entry: tuple) -> tuple[int, float, float]:
+    """Return the events a straight line makes with the standing sensors, its lead, its gap.
 
     The lead is the time from the end of its second event to its exit from S (-inf with
-    fewer than two events).
+    fewer than two events); the gap its least distance to a standing platform's centre.
     """
     x, y, heading, speed = entry
     vx, vy = speed * math.cos(heading), speed * math.sin(heading)
@@ -69,15 +71,17 @@ def line_events(sc: Scenario, t_enter: float, entry: tuple) -> tuple[int, float]
     period = 1.0 / sc.sensing.rate
     t = np.arange(math.ceil(t_enter / period - 1e-9), math.floor(t_exit / period) + 1) * period
     xy = np.c_[x + vx * (t - t_enter), y + vy * (t - t_enter)]
-    sensors, stamps = [], []
+    sensors, stamps, gap = [], [], math.inf
     for i, p in enumerate(sc.pursuers):
-        inside = np.hypot(xy[:, 0] - p.x, xy[:, 1] - p.y) <= p.sensor_radius
+        distance = np.hypot(xy[:, 0] - p.x, xy[:, 1] - p.y)
+        gap = min(gap, float(distance.min(initial=math.inf)))
+        inside = distance <= p.sensor_radius
         sensors += [i] * int(inside.sum())
         stamps += t[inside].tolist()
     found = counted_events(sensors, stamps, TrackerConfig.event_gap,
                            TrackerConfig.min_detections)
     lead = t_exit - found[1].end if len(found) >= 2 else -math.inf
-    return len(found), lead
+    return len(found), lead, gap
 
 
 def with_targets(tree: dict, entries: list[tuple]) -> Scenario:
@@ -143,14 +147,15 @@ def main(argv=None) -> int:
     tree = yaml.safe_load(scenario_path('paper').read_text())
     sc = parse_scenario(tree, 'paper')
     rng = np.random.default_rng(args.seed)
+    near = sc.capture_threshold + max(p.platform_side for p in sc.pursuers)
     slots = []
     for t_enter in ENTRY_TIMES:
         drawn = [rounded(*e) for e in draw_entries(np.asarray(sc.boundary), rng, args.candidates,
                                                    sc.targets.v_min, sc.targets.v_max)]
         kept = []
         for e in drawn:
-            n, lead = line_events(sc, t_enter, e)
-            if n == 2 and lead >= args.lead:
+            n, lead, gap = line_events(sc, t_enter, e)
+            if n == 2 and lead >= args.lead and gap > near:
                 kept.append(e)
         print(f'target entering at {t_enter:g} s: {len(kept)} of {len(drawn)} entries pass '
               f'the geometry')

@@ -214,7 +214,7 @@ FOUND = [
      'must be in [0.01, 1000] m'),
     (('pursuers', 0, 'v_max'), 1e308, 'pursuers[0].v_max', 'must be in [0.001, 100] m/s'),
     (('pursuers', 0, 'w_max'), 1e-300, 'pursuers[0].w_max', 'must be in [0.01, 100] rad/s'),
-    (('pursuers', 0, 'pose'), [8.592, 1.648, 1e308], 'pursuers[0].pose',
+    (('pursuers', 0, 'pose'), [7.154, 4.253, 1e308], 'pursuers[0].pose',
      'theta must be finite and in [-100, 100] rad'),
     (('targets', 'v_max'), 1e308, 'targets.v_max', 'must be in (0, 100] m/s'),
     (('rewards', 'w2'), 1e308, 'rewards.w2', 'must be in [0, 1000000]'),
