@@ -1,6 +1,6 @@
 """Search the default scenario's two scripted targets for the paper's Section V narrative.
 
-    .venv/bin/python benchmarks/search_narrative.py [--seed 1] [--candidates 600] [--runs 40]
+    .venv/bin/python benchmarks/search_narrative.py [--seed 1] [--candidates 2000] [--runs 40]
 
 What it searches: entries ``(point, heading, speed)`` drawn from the targets' random model
 (:func:`mp_sim.evaders.draw_entries`: the paper's, point uniform along the perimeter, heading
@@ -134,7 +134,7 @@ def main(argv=None) -> int:
     """Search, print each full run's verdict and the best pair's scripted lines."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--seed', type=int, default=1, help="the draws' seed")
-    parser.add_argument('--candidates', type=int, default=600,
+    parser.add_argument('--candidates', type=int, default=2000,
                         help='entries drawn per target slot')
     parser.add_argument('--runs', type=int, default=40, help='full runs at most')
     parser.add_argument('--lead', type=float, default=25.0,

@@ -39,10 +39,11 @@ targets:
   v_max: 0.3
   # Chosen for the paper's narrative with the sensors above: each target crosses two discs
   # while the sensors stand still, then heads where no sensor is (found by a search over
-  # entries of the random model with the tracker in the loop).
+  # entries of the random model with the tracker in the loop: benchmarks/search_narrative.py,
+  # whose defaults print these two).
   scripted:
-    - {t_enter: 2.0, entry: [6.408, 0.0], heading: 1.9243, speed: 0.124}
-    - {t_enter: 15.0, entry: [10.0, 0.106], heading: 1.6284, speed: 0.174}
+    - {t_enter: 2.0, entry: [10.0, 1.96], heading: -3.0177, speed: 0.158}
+    - {t_enter: 15.0, entry: [8.389, 0.0], heading: 1.6660, speed: 0.102}
 
 # Disc sensors: sampling rate (Hz), position noise sigma (m), probability of detection,
 # false alarms per second per sensor (uniform in the disc).
