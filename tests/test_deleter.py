@@ -149,11 +149,13 @@ def test_random_targets_keep_their_tracks_through_every_gap(seed):
     # The paper's map and parked sensors, random targets: no track of a target is deleted
     # for want of support while that target has another pass to come.
     sc = load_scenario('paper')
-    sc = dataclasses.replace(sc, seed=seed, duration=200.0, sensing=Sensing(
+    # Arrivals for 250 s: with the sensors in the lower right quarter few random lines cross
+    # two discs (150 s gave seed 1 only three targets with a gap; 250 s gives 12 and 9).
+    sc = dataclasses.replace(sc, seed=seed, duration=300.0, sensing=Sensing(
         10.0, SIGMA, 0.95, 0.0), targets=dataclasses.replace(sc.targets, scripted=(),
                                                              random=RandomTargets(
                                                                  0.2, 100, 100 + seed,
-                                                                 0.0, 150.0)))
+                                                                 0.0, 250.0)))
     config = TrackerConfig.for_scenario(sc)
     tracker, owner, died, world = run_tracker(sc, config)
     passes = {}
