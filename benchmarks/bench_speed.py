@@ -23,6 +23,10 @@ sensitive to other processes on a loaded machine). Figures:
   sum of the jobs' wall times and that scaled to the suite's 100 scenarios on 2 workers (an
   extrapolation: the suite itself is not run). The rows are compared between the trees.
 
+Both trees run this tree's default scenario file (``runner``, ``whole``). The ``suite``
+figure's default map takes each tree's own ``paper.yaml`` poses: its runs differ when the
+shipped placement changed between the two commits (printed as DIFFERENT).
+
 Each child also reports what its run gave (captures, detections), so a speed-up that
 changed a run shows.
 """
@@ -41,6 +45,8 @@ import time
 from bench_scaling import team_tree
 
 ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_SCENARIO = str(ROOT / 'src' / 'mp_msgs_py' / 'mp_msgs_py' / 'scenarios' / 'paper.yaml')
+"""This tree's default scenario: both trees run this file (the shipped one may differ)."""
 STARTING_COMMIT = '0cb32d2'
 """The commit before issue 15's in-process work: the default base."""
 
@@ -50,7 +56,7 @@ from dataclasses import replace
 from mp_bringup.runner import run_in_process
 from mp_msgs_py.scenario import load_scenario, parse_scenario
 arg = json.loads(sys.argv[1])
-sc = load_scenario('paper') if arg['tree'] is None else parse_scenario(arg['tree'], '<team>')
+sc = load_scenario(arg['path']) if arg['tree'] is None else parse_scenario(arg['tree'], '<team>')
 walls, cpus = {}, {}
 for d in (1.0, sc.duration):
     start, cpu = time.perf_counter(), time.process_time()
@@ -141,7 +147,8 @@ def whole(arg: dict, env: dict) -> dict:
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         start = time.perf_counter()
         proc = subprocess.run([sys.executable, '-m', 'mp_bringup.launcher', '--in-process',
-                               '--no-animation', '--output', str(Path(tmp) / 'out')],
+                               '--no-animation', '--scenario', arg['path'],
+                               '--output', str(Path(tmp) / 'out')],
                               env=env, cwd='/tmp', capture_output=True, text=True)
         wall = time.perf_counter() - start
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -165,14 +172,15 @@ def main() -> None:
     team = team_tree(20, 50, args.team_duration)
     figures = {
         'runner': ('in-process runner, default scenario, start-up excluded', 'x real time',
-                   lambda env: child(_RUNNER, {'tree': None}, env), True),
+                   lambda env: child(_RUNNER, {'tree': None, 'path': DEFAULT_SCENARIO}, env),
+                   True),
         'whole': ('whole 120 s default run in process, start-up and figure included', 's',
-                  lambda env: whole({}, env), False),
+                  lambda env: whole({'path': DEFAULT_SCENARIO}, env), False),
         'replan': ('replan from scratch, 20 pursuers, 5 hypotheses', 'ms',
                    lambda env: child(_REPLAN, {'tree': team}, env), False),
         'team': (f'20 pursuers x 50 targets in process ({args.team_duration:g} s run, '
                  'start-up excluded)', 'x real time',
-                 lambda env: child(_RUNNER, {'tree': team}, env), True),
+                 lambda env: child(_RUNNER, {'tree': team, 'path': None}, env), True),
         'suite': (f'mission benchmark default suite, {args.suite_scenarios} scenarios x '
                   'every default strategy, serial', 's',
                   lambda env: child(_SUITE, {'scenarios': args.suite_scenarios}, env), False),
