@@ -56,7 +56,7 @@ def test_the_relay_faults_exactly_what_the_model_says(ros_context):
         pub.publish(msg)
         # One at a time into the relay (no history overflows), 2 ms or more apart: a
         # jitter of 50 ms reorders them.
-        assert spin_until(ex, lambda: node.received > k, timeout=5.0)
+        assert spin_until(ex, lambda k=k: node.received > k, timeout=5.0)
         time.sleep(0.002)
     model = FaultModel(FaultConfig(**faults))
     expected = Counter(k for k in range(n) for _ in model.latencies('pursuer_0/detections'))
