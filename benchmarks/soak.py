@@ -144,19 +144,24 @@ def trends(samples: list[dict], replans: list[tuple[float, float]]) -> None:
         print('too short for trends')
         return
     t = np.array([s['t'] for s in half]) / 3600.0
-    print('trend over the second half (least squares, per simulated hour):')
-    keys = ['rss', 'live', *(k for k in half[0] if '.' in k)]
-    for key in keys:
+    span = t[-1] - t[0]
+    print('trend over the second half (least squares, per simulated hour; GROWS: the fitted '
+          'rise over the half beats 3 residual sigmas and a quarter of the mean):')
+    records = {'sim.captured', 'sim.exited', 'planner.captured', 'tracker.confirmed_at'}
+    for key in ['rss', 'live', *(k for k in half[0] if '.' in k)]:
         y = np.array([s[key] for s in half], dtype=float)
-        slope = float(np.polyfit(t, y, 1)[0])
-        scale = max(float(np.mean(y)), 1e-9)
-        cumulative = key in ('sim.captured', 'sim.exited', 'planner.captured')
+        slope, icept = np.polyfit(t, y, 1)
+        rise = float(slope) * span
+        noise = float(np.std(y - (slope * t + icept)))
         flag = ''
-        if not cumulative and slope > 0.05 * scale and (key != 'rss' or slope > 5.0):
+        if key in records:
+            flag = '  (a record, one entry per event: grows by design)'
+        elif rise > 3.0 * noise and rise > 0.25 * max(float(np.mean(y)), 1.0) and \
+                (key != 'rss' or rise > 5.0):
             flag = '  <- GROWS'
         unit = ' MiB' if key == 'rss' else ''
         print(f'  {key:22s} mean {np.mean(y):10.1f}{unit}  slope {slope:+10.2f}{unit}/h'
-              f'{"  (counts events: grows by design)" if cumulative else flag}')
+              f'{flag}')
     lo, hi = samples[-1]['t'] / 2, samples[-1]['t']
     first = [s for tt, s in replans if tt <= lo]
     second = [s for tt, s in replans if lo < tt <= hi]
