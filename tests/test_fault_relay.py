@@ -1,6 +1,6 @@
 """The fault relay over DDS: the model's faults on a real topic, and a pursuit behind it.
 
-The relay (:mod:`mp_bringup.fault_relay`) must fault exactly the messages the model says
+The relay (:mod:`mp_bringup.fault_relay_node`) must fault exactly the messages the model says
 (localhost DDS with reliable QoS loses nothing of its own), and a pursuit node reading its
 odometry through it keeps driving at moderate loss, stops within its watchdog when the
 link is cut (``drop`` set to 1 while it runs) and drives again when it is restored.
@@ -20,7 +20,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from mp_bringup.fault_relay import FaultRelay
+from mp_bringup.fault_relay_node import FaultRelay
 from mp_bringup.faults import FaultConfig, FaultModel
 from mp_msgs_py import conversions as cv, names, qos
 from mp_msgs_py.domain import UnicycleState
@@ -120,7 +120,7 @@ def test_a_pursuit_behind_the_relay_stops_when_the_link_is_cut(ros_context):
 
 @pytest.mark.slow
 def test_bad_topics_are_one_line_and_exit_2(tmp_path, ros_domain):
-    proc = subprocess.run([sys.executable, '-m', 'mp_bringup.fault_relay', '--ros-args',
+    proc = subprocess.run([sys.executable, '-m', 'mp_bringup.fault_relay_node', '--ros-args',
                            '-p', 'input:=a', '-p', 'output:=a'], capture_output=True,
                           text=True, timeout=60, env=subprocess_env(ros_domain, tmp_path))
     assert proc.returncode == 2

@@ -148,32 +148,47 @@ def commands(run_wire, topic: str) -> list[tuple[float, float, float]]:
     return [(ns * 1e-9, m.linear.x, m.angular.z) for tp, ns, m in run_wire if tp == topic]
 
 
+# The planner forgets a track after 1.5 s (and sends its pursuer back to detection): here
+# later, so that the pursuit's own watchdog is what stops the robot.
+STALE_CONFIGS = StageConfigs(planner=PlannerConfig(track_timeout=10.0))
+
+
+@pytest.fixture(scope='module')
+def first_pursuit() -> tuple[int, float, float]:
+    """``(pursuer, pursuit start, capture)`` of the default run's first capture."""
+    run = run_in_process(load_scenario('paper'), STALE_CONFIGS)
+    cap = min(run.captures, key=lambda c: c.stamp)
+    start = max(t for t, i, m in run.modes if i == cap.pursuer and m == 'pursue' and
+                t < cap.stamp)
+    return cap.pursuer, start, cap.stamp
+
+
 @pytest.mark.parametrize('cut,timeout', [
-    ('pursuer_1/odom', PursuitConfig().odom_timeout),
-    ('tracks/*', PursuitConfig().track_timeout)])
-def test_a_robot_whose_inputs_go_stale_is_stopped(cut, timeout):
-    # pursuer_1 pursues target_0 from 43.4 s and caught it at 46.1 s in the clean run. The
-    # planner forgets a track after 1.5 s (and sends its pursuer back to detection): here
-    # later, so that the pursuit's own watchdog is what stops the robot.
-    sc = dataclasses.replace(load_scenario('paper'), duration=49.0)
-    configs = StageConfigs(planner=PlannerConfig(track_timeout=10.0))
-    at = 44.0
-    link = FaultyLink(FaultModel(FaultConfig(drop=1.0)), [cut], start=at)
+    ('odom', PursuitConfig().odom_timeout), ('tracks/*', PursuitConfig().track_timeout)])
+def test_a_robot_whose_inputs_go_stale_is_stopped(first_pursuit, cut, timeout):
+    # The pursuer of the first capture loses its odometry, or every track, halfway through
+    # its pursuit (long before the capture).
+    i, start, caught = first_pursuit
+    at = round((start + caught) / 2 / 0.05) * 0.05
+    assert at + timeout + 1.0 < caught
+    sc = dataclasses.replace(load_scenario('paper'), duration=at + timeout + 3.0)
+    topic = names.pursuer_topic(i, names.ODOM) if cut == 'odom' else cut
+    link = FaultyLink(FaultModel(FaultConfig(drop=1.0)), [topic], start=at)
+    cmd_vel = names.pursuer_topic(i, names.CMD_VEL)
     wire = []
 
     def keep(stage, ports, t, seconds, box):
-        wire.extend((topic, round(t * 1e9), msg) for topic, msg in box
-                    if topic == 'pursuer_1/cmd_vel')
-    run = run_in_process(sc, configs, on_stage=keep, link=link)
-    cmds = commands(wire, 'pursuer_1/cmd_vel')
-    before = [c for c in cmds if 43.5 <= c[0] < at]
-    assert before and all(c[1] > 0.0 for c in before), 'not pursuing before the cut'
+        wire.extend((tp, round(t * 1e9), msg) for tp, msg in box if tp == cmd_vel)
+    run = run_in_process(sc, STALE_CONFIGS, on_stage=keep, link=link)
+    cmds = commands(wire, cmd_vel)
+    before = [c for c in cmds if at - 0.5 <= c[0] < at]
+    assert before and all(c[1:] != (0.0, 0.0) for c in before), 'standing before the cut'
     step = sc.step
     late = [c for c in cmds if c[0] > at + timeout + step + 1e-9]
     assert late and all(c[1] == 0.0 and c[2] == 0.0 for c in late)
-    # Within the timeout: still driving on its last state.
-    assert any(c[1] > 0.0 for c in cmds if at <= c[0] < at + timeout - step)
+    # Within the timeout: still moving (driving or turning) on its last state.
+    assert any(c[1:] != (0.0, 0.0) for c in cmds if at <= c[0] < at + timeout - step)
     # The sim applies the zero command: the robot stands (its recorded odometry).
-    rows = run.pursuers[1]
+    rows = run.pursuers[i]
     still = rows[rows[:, 0] > at + timeout + 2 * step]
     assert np.ptp(still[:, 1]) == 0.0 and np.ptp(still[:, 2]) == 0.0

@@ -167,7 +167,8 @@ ROS_GLUE = {
     'mp_msgs_py/lockstep.py': 'the lockstep gate waits on rclpy guard conditions',
     'mp_msgs_py/nodes.py': "every node's main loop (rclpy init, executor, shutdown)",
     'mp_msgs_py/parameters.py': 'declares ROS parameters (rcl_interfaces descriptors)',
-    'mp_bringup/launcher.py': 'finds node executables in the ament index, as ros2 run does',
+    'mp_bringup/launcher.py': 'finds node executables in the ament index, as ros2 run does, '
+                              'and follows a sim on another host on /clock',
     'mp_bringup/runner.py': "steps the stages through their ports (the nodes' messages)",
     'mp_bringup/parameter_table.py': 'creates each node to read back its declared parameters',
 }

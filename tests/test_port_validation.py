@@ -190,7 +190,7 @@ def _garbage(step: int) -> list:
 
 
 def test_garbage_at_every_step_leaves_the_run_unchanged():
-    # To 30 s: two partial tracks, and pursuer_4 sent to observe one (at 25.7 s).
+    # To 30 s: a partial track, pursuer_3 sent to observe it (at 18.1 s), then to pursue.
     sc = dataclasses.replace(SC, duration=30.0)
     clean = run_in_process(sc)
     injected = {'n': 0}
@@ -205,7 +205,7 @@ def test_garbage_at_every_step_leaves_the_run_unchanged():
     assert injected['n'] > 3000
     for i in clean.pursuers:
         assert np.array_equal(clean.pursuers[i], dirty.pursuers[i])
-    moved = clean.pursuers[4][:, 1:3]
+    moved = clean.pursuers[3][:, 1:3]
     assert np.hypot(*(moved[-1] - moved[0])) > 0.1  # the planner acted on the tracks
     assert len(clean.tracks) > 100 and np.array_equal(clean.tracks, dirty.tracks)
 

@@ -70,7 +70,7 @@ MISTAKES = [
     (('workspace', 'boundary'), [[0, 0], [10, 0]], 'workspace.boundary', 'at least 3 points'),
     (('pursuers', 2, 'pose'), [4.5, 1.5, 0.0], 'pursuers[2].pose',
      'collision with workspace.obstacles[0]'),
-    (('pursuers', 1, 'pose'), [8.7, 1.6, 0.0], 'pursuers[1].pose',
+    (('pursuers', 1, 'pose'), [7.3, 4.2, 0.0], 'pursuers[1].pose',
      'collision with pursuers[0]'),
     (('pursuers', 2, 'pose'), [0.1, 5.0, 0.0], 'pursuers[2].pose', 'not inside the workspace'),
     (('pursuers', 2, 'pose'), [1.0, 2.0], 'pursuers[2].pose', '[x, y, theta]'),

@@ -17,6 +17,7 @@
   <exec_depend>mp_tracker</exec_depend>
   <exec_depend>mp_planner</exec_depend>
   <exec_depend>mp_pursuit</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

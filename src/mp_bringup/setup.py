@@ -29,7 +29,7 @@ setup(
             'bag_summary = mp_bringup.bag_summary:main',
             'bag_reindex = mp_bringup.bag_reindex:main',
             'mission_benchmark = mp_bringup.benchmark:main',
-            'fault_relay = mp_bringup.fault_relay:main',
+            'fault_relay = mp_bringup.fault_relay_node:main',
         ],
     },
 )

@@ -3,7 +3,7 @@
 One model, two transports. In process, a :class:`FaultyLink` sits in the runner's bus
 (``run_in_process(..., link=...)``): what a stage publishes is recorded as published, and
 the link decides what each subscriber gets and when (in sim time, at the granularity of
-the chain's steps). Over DDS, the ``fault_relay`` node (:mod:`mp_bringup.fault_relay`)
+the chain's steps). Over DDS, the ``fault_relay`` node (:mod:`mp_bringup.fault_relay_node`)
 subscribes to a topic and republishes it, with the same faults, on the name the consumer
 reads (its latencies in wall seconds).
 
