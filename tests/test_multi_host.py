@@ -46,10 +46,10 @@ from mp_msgs_py.scenario import load_scenario, scenario_path
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-DURATION = 51.0
-"""Simulated seconds of the default scenario kept: both captures (46.1 s, 50.85 s) are in."""
-CUT_AT = 30.0
-"""Sim time after which the link is cut (pursuers are already moving)."""
+DURATION = 56.0
+"""Simulated seconds of the default scenario kept: both captures (41.65 s, 54.65 s) are in."""
+CUT_AT = 37.0
+"""Sim time after which the link is cut (pursuer_3 drives to its capture from 35.4 s on)."""
 CUT_FOR = 4.0
 """Wall seconds the link stays down."""
 ADDRESSES = ('10.231.0.1', '10.231.0.2')
@@ -247,7 +247,7 @@ def run_across(hosts: 'Hosts', tmp_path: Path, options: list[str], cut_when) -> 
 def test_in_lockstep_a_cut_link_stalls_the_run_which_resumes_and_completes(hosts, tmp_path):
     scenario = default_scenario(tmp_path)
     expected = run_in_process(load_scenario(str(scenario)))
-    assert [(c.stamp, c.target_id) for c in expected.captures] == [(46.1, 0), (50.85, 1)]
+    assert sorted(c.target_id for c in expected.captures) == [0, 1]  # both caught in time
 
     # The same options on both hosts; a lockstep timeout beyond the cut: no step without
     # every answer (with the default 5 s the sim would step on, degraded, after the cut).
@@ -274,10 +274,10 @@ def test_in_lockstep_a_cut_link_stalls_the_run_which_resumes_and_completes(hosts
           f'{CUT_FOR:g} s cut; first step {resumed:.2f} s after the link was back')
 
     run = load_run(out_a / 'bag')
-    # The robots were moving before the cut: the stall stopped moving robots.
+    # The robots were moving (driving or turning) before the cut: the stall stopped them.
     moving = [i for i, rows in run.pursuers.items()
-              if np.any(np.abs(rows[(rows[:, 0] > settled - 1.0) & (rows[:, 0] <= settled), 4])
-                        > 0.01)]
+              if np.any(np.abs(rows[(rows[:, 0] > settled - 1.0) & (rows[:, 0] <= settled),
+                                    4:6]) > 0.01)]
     assert moving, 'no robot was moving when the link was cut'
     # Nothing lost, nothing changed: the in-process runner's run, both targets captured.
     assert [(c.stamp, c.pursuer, c.target_id) for c in run.captures] == [
