@@ -41,7 +41,7 @@ import numpy as np
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Int32MultiArray, MultiArrayDimension
 
-from mp_msgs_py import names
+from mp_msgs_py import names, validation
 from mp_msgs_py.domain import (
     Capture,
     Collision,
@@ -489,3 +489,15 @@ _ROUND_TRIPS: dict[tuple[Callable, Callable], Callable] = {
 """``(encoder, decoder) -> round trip``: what :class:`Deferred` reads without its message."""
 _DECODERS = {decoder for _, decoder in _ROUND_TRIPS} | {capture_from_msg}
 """The decoders that take a :class:`Deferred` (through :meth:`Deferred.read`)."""
+
+
+# Decoded and checked, as the ports take them: pure functions of a message, so a Deferred
+# message computes each once for all its readers (:func:`read`), whichever stage reads it.
+def checked_odometry(msg: Odometry) -> tuple[float, UnicycleState]:
+    """Return an odometry's ``(stamp, state)`` (ValueError when not a valid state)."""
+    return validation.odometry(*state_from_odometry(msg))
+
+
+def checked_track(msg: Odometry) -> TrackEstimate:
+    """Return a track estimate (ValueError when not a valid estimate)."""
+    return validation.track(track_from_msg(msg))

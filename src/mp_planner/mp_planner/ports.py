@@ -17,7 +17,6 @@ from nav_msgs.msg import Odometry, Path
 from std_msgs.msg import Int32, Int32MultiArray, String
 
 from mp_msgs_py import conversions as cv, names, qos, validation
-from mp_msgs_py.domain import TrackEstimate, UnicycleState
 from mp_msgs_py.ports import Outbox, Topic
 from mp_msgs_py.scenario import Scenario
 from mp_planner.coordinator import Decision
@@ -64,7 +63,7 @@ class PlannerPorts:
         """Take a pose, a capture, a track estimate or the event counts, if usable."""
         try:
             if topic in self._odom:
-                stamp, pose = cv.read(msg, _odometry)
+                stamp, pose = cv.read(msg, cv.checked_odometry)
                 self._latest.check(topic, 'odometry', stamp)
                 self._inputs.poses[self._odom[topic]] = pose
             elif topic in self._captures:
@@ -74,7 +73,7 @@ class PlannerPorts:
                 self._inputs.events = validation.events(cv.events_from_msg(msg),
                                                         cv.events_data(msg))
             else:
-                track = cv.read(msg, _track)
+                track = cv.read(msg, cv.checked_track)
                 self._latest.check(track.track_id, f'track_{track.track_id}', track.stamp)
                 self._inputs.tracks.append((track, topic == names.TRACKS_CONFIRMED))
         except ValueError as exc:  # a check, or a malformed id (child_frame_id)
@@ -112,17 +111,3 @@ class PlannerPorts:
         box.append((names.PLANNER_STATUS, self._encode(cv.status_to_msg, decision.t,
                                                        decision.modes, decision.targets)))
         return box
-
-
-# Decoded and checked: pure functions of a message, so the runner's Deferred messages
-# compute each once for all their readers (mp_msgs_py.conversions.read).
-def _odometry(msg: Odometry) -> tuple[float, UnicycleState]:
-    return validation.odometry(*cv.state_from_odometry(msg))
-
-
-def _pose(msg: Odometry) -> UnicycleState:
-    return _odometry(msg)[1]
-
-
-def _track(msg: Odometry) -> TrackEstimate:
-    return validation.track(cv.track_from_msg(msg))

@@ -16,7 +16,6 @@ from nav_msgs.msg import Odometry, Path
 from std_msgs.msg import Int32
 
 from mp_msgs_py import conversions as cv, names, qos, validation
-from mp_msgs_py.domain import TrackEstimate, UnicycleState
 from mp_msgs_py.ports import Outbox, Topic
 from mp_msgs_py.scenario import Scenario
 from mp_pursuit.pursuer import Command, PursuitConfig
@@ -65,11 +64,11 @@ class PursuitPorts:
         """Take odometry (own or another robot's), a plan, a target or a track, if usable."""
         try:
             if topic == self.odom_topic:
-                odom = cv.read(msg, _odometry)
+                odom = cv.read(msg, cv.checked_odometry)
                 self._latest.check(topic, 'odometry', odom[0])
                 self._inputs.odom = odom
             elif topic in self._others:
-                stamp, pose = cv.read(msg, _odometry)
+                stamp, pose = cv.read(msg, cv.checked_odometry)
                 self._latest.check(topic, 'odometry', stamp)
                 self._inputs.others[self._others[topic]] = pose
             elif topic == self._plan:
@@ -79,7 +78,7 @@ class PursuitPorts:
             elif topic == self._target:
                 self._inputs.target = validation.target_id(msg.data)
             else:
-                track = cv.read(msg, _track)
+                track = cv.read(msg, cv.checked_track)
                 self._latest.check(track.track_id, f'track_{track.track_id}', track.stamp)
                 self._inputs.tracks.append(track)
         except ValueError as exc:  # a check, or a malformed id (child_frame_id)
@@ -126,17 +125,3 @@ def _point(stamp: float, x: float, y: float) -> PointStamped:
     msg.header.frame_id = names.MAP_FRAME
     msg.point.x, msg.point.y = float(x), float(y)
     return msg
-
-
-# Decoded and checked: pure functions of a message, so the runner's Deferred messages
-# compute each once for all their readers (mp_msgs_py.conversions.read).
-def _odometry(msg: Odometry) -> tuple[float, UnicycleState]:
-    return validation.odometry(*cv.state_from_odometry(msg))
-
-
-def _pose(msg: Odometry) -> UnicycleState:
-    return _odometry(msg)[1]
-
-
-def _track(msg: Odometry) -> TrackEstimate:
-    return validation.track(cv.track_from_msg(msg))
