@@ -1,7 +1,7 @@
 """Capture rate against message loss (in process, through a faulty link; figures printed).
 
     .venv/bin/python benchmarks/bench_faults.py [--seeds N] [--scenarios M] [--workers W]
-        [--figure docs/faults.png]
+        [--figure docs/faults.png] [-p NODE.NAME=VALUE ...]
 
 Every run goes through :class:`mp_bringup.faults.FaultyLink` with detections and odometry
 (every ``pursuer_<i>/detections`` and ``pursuer_<i>/odom``) faulted, at each loss rate
@@ -27,7 +27,8 @@ import numpy as np
 
 from mp_bringup.faults import FaultConfig, FaultModel, FaultyLink
 from mp_bringup.intervals import wilson
-from mp_bringup.runner import run_in_process
+from mp_bringup.launcher import node_parameters
+from mp_bringup.runner import run_in_process, stage_configs
 from mp_bringup.suites import build_scenario, optimised_poses, scenario_tree, SUITES
 from mp_msgs_py.scenario import load_scenario
 
@@ -61,10 +62,10 @@ def nearest_target(run, t: float, x: float, y: float) -> tuple[float, int]:
 
 def one_run(job: tuple) -> dict:
     """Run one scenario through a faulty link; return its counts."""
-    series, loss, label, sc = job
+    series, loss, label, sc, params = job
     link = FaultyLink(FaultModel(FaultConfig(drop=loss, seed=sc.seed, **SERIES[series])))
     start = time.perf_counter()
-    run = run_in_process(sc, link=link)
+    run = run_in_process(sc, stage_configs(params), link=link)
     matched = [nearest_target(run, t, x, y) for t, x, y in run.confirmed.values()]
     real = {tid for d, tid in matched if d <= PHANTOM_GATE}
     return {'series': series, 'loss': loss, 'label': label, 'targets': len(run.targets),
@@ -112,9 +113,13 @@ def main() -> None:
                         help="random scenarios of the 'default' suite (seeds 0..M-1)")
     parser.add_argument('--workers', type=int, default=2, help='processes')
     parser.add_argument('--figure', type=Path, default=Path('docs/faults.png'))
+    parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE.NAME=VALUE',
+                        help='a stage parameter for every run, as the launcher takes it '
+                        '(an ablation: -p pursuit.predict_pose=false)')
     args = parser.parse_args()
+    params = node_parameters(args.param)
     runs = scenarios(args.seeds, args.scenarios)
-    jobs = [(series, loss, label, sc) for series in SERIES for loss in LOSSES
+    jobs = [(series, loss, label, sc, params) for series in SERIES for loss in LOSSES
             for label, sc in runs]
     print(f'{len(runs)} runs ({args.seeds} of the default scenario, {args.scenarios} of the '
           f"'default' suite) x {len(LOSSES)} loss rates x {len(SERIES)} series; detections "

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from mp_msgs_py.domain import TargetState
+from mp_msgs_py.kinematics import integrate_unicycle
 from mp_msgs_py.scenario import load_scenario, ScriptedTarget
 from mp_pursuit.controllers import intercept_command, Limits
 from mp_pursuit.intercept import path_length, path_points, solve, Status
 from mp_sim.evaders import draw_entries
-from mp_sim.kinematics import integrate_unicycle
 from mp_sim.world import World
 
 V, W = 0.5, 1.0

@@ -192,3 +192,42 @@ def test_a_robot_whose_inputs_go_stale_is_stopped(first_pursuit, cut, timeout):
     rows = run.pursuers[i]
     still = rows[rows[:, 0] > at + timeout + 2 * step]
     assert np.ptp(still[:, 1]) == 0.0 and np.ptp(still[:, 2]) == 0.0
+
+
+@pytest.mark.parametrize('delay_steps', [1, 3, 6])
+def test_a_late_odometry_is_carried_forward_to_the_pose_the_sim_reached(delay_steps):
+    # The world core moves every pursuer with the pursuit stage's commands; the stage gets
+    # its odometry delay_steps late (and only every other step). Carried forward with the
+    # commands it sent, the late pose is where the sim put the robot (the sim saturates and
+    # integrates on its own arrays).
+    from mp_pursuit.stage import PursuitInputs, PursuitStage
+    from mp_sim.world import World
+    sc = load_scenario('paper')
+    i = 3
+    stage = PursuitStage(sc, i)
+    p = sc.pursuers[i]
+    stage.take(PursuitInputs(plan=(0.0, [(p.x - 1.5, p.y + 1.0), (p.x - 2.0, p.y - 0.5)])))
+    world = World(sc)
+    history = {0: world.pursuer_states()[i]}
+    moved = 0
+    for k in range(120):
+        t = round(k * sc.step, 9)
+        late = k - delay_steps
+        odom = None
+        if late >= 0 and late % 2 == 0:
+            odom = (round(late * sc.step, 9), history[late])
+        if stage.odom is not None:
+            stamp, s = stage.odom if odom is None else odom
+            got = stage.predicted(stamp, s, t)
+            now = world.pursuer_states()[i]
+            assert math.hypot(got.x - now.x, got.y - now.y) < 1e-9, (k, got, now)
+            assert abs(math.remainder(got.theta - now.theta, math.tau)) < 1e-9
+        out = stage.step(t, PursuitInputs(odom=odom) if odom is not None else None)
+        v = [0.0] * len(sc.pursuers)
+        w = [0.0] * len(sc.pursuers)
+        if out is not None:
+            v[i], w[i] = out.v, out.w
+            moved += out.v != 0.0 or out.w != 0.0
+        world.step(v, w)
+        history[k + 1] = world.pursuer_states()[i]
+    assert moved > 50  # it drove (and turned) all along: the prediction had work to do

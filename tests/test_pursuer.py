@@ -19,10 +19,10 @@ from test_intercept import brute_time, V, W
 
 from mp_msgs_py import names
 from mp_msgs_py.domain import TrackEstimate, UnicycleState
+from mp_msgs_py.kinematics import integrate_unicycle
 from mp_msgs_py.scenario import load_scenario
 from mp_pursuit.pursuer import Pursuer, PursuitConfig
 from mp_sim.collision import CollisionChecker, pursuer_hits
-from mp_sim.kinematics import integrate_unicycle
 
 SCENARIOS = {name: load_scenario(name) for name in ('paper', 'paper_open')}
 STEP = 0.05  # the scenarios' simulation step: one command per step, as in lockstep

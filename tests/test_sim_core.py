@@ -10,11 +10,11 @@ from scipy import stats
 from shapely.geometry import LineString, Point, Polygon
 
 from mp_msgs_py.domain import wrap_angle
+from mp_msgs_py.kinematics import integrate_unicycle, saturate
 from mp_msgs_py.scenario import load_scenario, RandomTargets, ScriptedTarget, Sensing
 from mp_msgs_py.workspace import exit_time, perimeter_points
 from mp_sim.collision import CollisionChecker, overlaps, pursuer_hits
 from mp_sim.evaders import draw_entries, Evader, scenario_evaders
-from mp_sim.kinematics import integrate_unicycle, saturate
 from mp_sim.sensing import CLUTTER, sense
 from mp_sim.world import World
 

@@ -55,6 +55,11 @@ class PursuitConfig(StageConfig):
                             unit='m', low=0.0, high=5.0, read_only=False)
     waypoint_tolerance: float = param(0.1, 'Distance at which a waypoint counts as reached',
                                       unit='m', low=0.01, high=5.0, read_only=False)
+    predict_pose: bool = param(
+        True, 'Drive on the odometry carried forward to now with the commands sent since its '
+        'stamp (dead reckoning: a late odometry, delayed or reordered, is not taken for the '
+        'present pose); in lockstep every odometry is of the step it answers, so nothing '
+        'changes', read_only=False)
     law: str = param(
         'intercept', 'How a target is chased: intercept (the minimal-time interception path, '
         're-solved every step) or pure_pursuit (full speed at where the track is now, around '

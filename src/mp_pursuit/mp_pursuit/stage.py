@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 from mp_msgs_py.domain import TrackEstimate, UnicycleState
+from mp_msgs_py.kinematics import integrate_unicycle, saturate
 from mp_msgs_py.scenario import Scenario
 from mp_pursuit.pursuer import Command, Pursuer, PursuitConfig
 
@@ -41,6 +42,8 @@ class PursuitStage:
         self.pursuer = Pursuer(self.spec, scenario.boundary, scenario.obstacles, config,
                                config.period(scenario.step))
         self.odom: Optional[tuple[float, UnicycleState]] = None
+        self.sent: list[tuple[float, float, float]] = []
+        """The commands returned since the odometry's stamp: ``(t, v, w)``."""
 
     @property
     def config(self) -> PursuitConfig:
@@ -71,4 +74,34 @@ class PursuitStage:
         if self.odom is None:
             return None
         stamp, s = self.odom
-        return self.pursuer.command(t, stamp, s)
+        if self.config.predict_pose and stamp < t:
+            s = self.predicted(stamp, s, t)
+        out = self.pursuer.command(t, stamp, s)
+        self.sent.append((t, out.v, out.w))
+        if t - stamp > self.config.odom_timeout:  # stopped anyway: keep no long history
+            del self.sent[:-1]
+        return out
+
+    def predicted(self, stamp: float, s: UnicycleState, t: float) -> UnicycleState:
+        """Return ``s`` (measured at ``stamp``) carried forward to ``t``.
+
+        Each command sent holds until the next (as the sim applies them), saturated as the
+        sim saturates it, on the exact arc; before any command the robot stood. Commands
+        older than the one active at ``stamp`` are forgotten.
+        """
+        sent = self.sent
+        first = 0
+        while first + 1 < len(sent) and sent[first + 1][0] <= stamp:
+            first += 1
+        del sent[:first]
+        x, y, th, v, w = s.x, s.y, s.theta, s.v, s.w
+        moved = False
+        for k, (at, cv, cw) in enumerate(sent):
+            start, end = max(at, stamp), min(sent[k + 1][0] if k + 1 < len(sent) else t, t)
+            if end > start:
+                v, w = saturate(cv, cw, self.spec.v_max, self.spec.w_max)
+                x, y, th = integrate_unicycle(x, y, th, v, w, end - start)
+                moved = True
+        if not moved:
+            return s
+        return UnicycleState(float(x), float(y), float(th), float(v), float(w))

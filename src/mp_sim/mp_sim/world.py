@@ -11,10 +11,10 @@ from typing import Optional, Sequence
 import numpy as np
 
 from mp_msgs_py.domain import Capture, Collision, TargetState, UnicycleState
+from mp_msgs_py.kinematics import integrate_unicycle, saturate
 from mp_msgs_py.scenario import Scenario
 from mp_sim.collision import CollisionChecker, overlaps, pursuer_hits
 from mp_sim.evaders import Evader, scenario_evaders
-from mp_sim.kinematics import integrate_unicycle, saturate
 from mp_sim.sensing import LabelledDetection, sense
 
 

@@ -1,4 +1,4 @@
-"""Unicycle kinematics, integrated exactly.
+"""Unicycle kinematics, integrated exactly (the sim's motion, the controllers' prediction).
 
 With constant inputs (v, w) over a step the unicycle moves on a circular arc, so the step
 is the closed form, not an Euler approximation. Written as
