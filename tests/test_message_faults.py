@@ -194,7 +194,7 @@ def test_a_robot_whose_inputs_go_stale_is_stopped(first_pursuit, cut, timeout):
     assert np.ptp(still[:, 1]) == 0.0 and np.ptp(still[:, 2]) == 0.0
 
 
-@pytest.mark.parametrize('delay_steps', [1, 3, 6])
+@pytest.mark.parametrize('delay_steps', [0, 1, 3, 6])
 def test_a_late_odometry_is_carried_forward_to_the_pose_the_sim_reached(delay_steps):
     # The world core moves every pursuer with the pursuit stage's commands; the stage gets
     # its odometry delay_steps late (and only every other step). Carried forward with the
@@ -223,6 +223,7 @@ def test_a_late_odometry_is_carried_forward_to_the_pose_the_sim_reached(delay_st
             assert math.hypot(got.x - now.x, got.y - now.y) < 1e-9, (k, got, now)
             assert abs(math.remainder(got.theta - now.theta, math.tau)) < 1e-9
         out = stage.step(t, PursuitInputs(odom=odom) if odom is not None else None)
+        assert len(stage.sent) <= delay_steps + 3  # only the commands since the stamp kept
         v = [0.0] * len(sc.pursuers)
         w = [0.0] * len(sc.pursuers)
         if out is not None:

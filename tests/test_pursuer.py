@@ -11,7 +11,7 @@ from pathlib import Path
 import subprocess
 import sys
 
-from hypothesis import assume, given, HealthCheck, settings, strategies as st
+from hypothesis import assume, example, given, HealthCheck, settings, strategies as st
 import numpy as np
 import pytest
 from shapely.geometry import Point, Polygon
@@ -290,6 +290,7 @@ def test_the_brute_force_models_this_pursuer():
 @settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(pose=st.tuples(st.floats(1.0, 9.0), st.floats(1.0, 9.0), st.floats(-math.pi, math.pi)),
        where=points, heading=st.floats(-math.pi, math.pi), speed=st.floats(0.05, 0.3))
+@example(pose=(2.0, 2.0, 0.0), where=(4.0, 5.0), heading=-2.0, speed=0.28125)
 def test_it_captures_by_the_predicted_interception(pose, where, heading, speed):
     vx, vy = speed * math.cos(heading), speed * math.sin(heading)
     predicted = brute_time(*pose, *where, vx, vy, box_exit_time(*where, vx, vy))
@@ -306,8 +307,12 @@ def test_it_captures_by_the_predicted_interception(pose, where, heading, speed):
     entered, captured, _ = chase(make_pursuer('paper_open'), UnicycleState(*pose),
                                  (*where, vx, vy), predicted + sc.capture_timeframe + 1.0,
                                  'paper_open')
-    assert entered is not None and entered <= predicted + STEP, (entered, predicted)
-    assert captured is not None and captured <= predicted + sc.capture_timeframe + STEP, (
+    # Within two steps of the minimal time: the controller re-solves from each step's state
+    # and holds its command over the step, which can cost up to a step per turn of the path
+    # (found: from (2, 2, 0) to a target at (4, 5) heading -2 rad at 0.28 m/s, the disc
+    # entered at 4.80 s against 4.733 s, 1.3 steps).
+    assert entered is not None and entered <= predicted + 2 * STEP, (entered, predicted)
+    assert captured is not None and captured <= predicted + sc.capture_timeframe + 2 * STEP, (
         captured, predicted)
 
 

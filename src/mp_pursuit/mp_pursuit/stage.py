@@ -74,6 +74,7 @@ class PursuitStage:
         if self.odom is None:
             return None
         stamp, s = self.odom
+        self._forget(stamp)
         if self.config.predict_pose and stamp < t:
             s = self.predicted(stamp, s, t)
         out = self.pursuer.command(t, stamp, s)
@@ -82,6 +83,14 @@ class PursuitStage:
             del self.sent[:-1]
         return out
 
+    def _forget(self, stamp: float) -> None:
+        """Drop the commands older than the one active at ``stamp`` (stamps only grow)."""
+        sent = self.sent
+        first = 0
+        while first + 1 < len(sent) and sent[first + 1][0] <= stamp:
+            first += 1
+        del sent[:first]
+
     def predicted(self, stamp: float, s: UnicycleState, t: float) -> UnicycleState:
         """Return ``s`` (measured at ``stamp``) carried forward to ``t``.
 
@@ -89,11 +98,8 @@ class PursuitStage:
         sim saturates it, on the exact arc; before any command the robot stood. Commands
         older than the one active at ``stamp`` are forgotten.
         """
+        self._forget(stamp)
         sent = self.sent
-        first = 0
-        while first + 1 < len(sent) and sent[first + 1][0] <= stamp:
-            first += 1
-        del sent[:first]
         x, y, th, v, w = s.x, s.y, s.theta, s.v, s.w
         moved = False
         for k, (at, cv, cw) in enumerate(sent):
