@@ -77,14 +77,15 @@ def test_pursuit_captures_in_lockstep(ros_context, tmp_path, pose, entry, headin
         n.destroy_node()
 
 
-def test_watchdog_stops_the_robot_when_odometry_stops(ros_context):
-    pursuit = PursuitNode(context=ros_context, namespace='pursuer_0', parameter_overrides=[
-        Parameter('scenario', value='paper_open'), Parameter('odom_timeout', value=0.5)])
+def plan_probe(ros_context, pursuit):
+    """Return a probe for pursuer_0 and an executor spinning it with ``pursuit``.
+
+    The probe publishes odometry and plans and keeps the commands as ``(wall time, v, w)``.
+    """
     probe = Node('probe', context=ros_context)
     odom = probe.create_publisher(Odometry, names.pursuer_topic(0, names.ODOM),
                                   qos.SENSOR_STREAM)
-    plan = probe.create_publisher(Path,
-                                  names.pursuer_topic(0, names.PLAN), qos.LATCHED_STATE)
+    plan = probe.create_publisher(Path, names.pursuer_topic(0, names.PLAN), qos.LATCHED_STATE)
     cmds = []
     probe.create_subscription(Twist, names.pursuer_topic(0, names.CMD_VEL),
                               lambda m: cmds.append((time.monotonic(), m.linear.x,
@@ -92,6 +93,13 @@ def test_watchdog_stops_the_robot_when_odometry_stops(ros_context):
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(pursuit)
     ex.add_node(probe)
+    return probe, odom, plan, cmds, ex
+
+
+def test_watchdog_stops_the_robot_when_odometry_stops(ros_context):
+    pursuit = PursuitNode(context=ros_context, namespace='pursuer_0', parameter_overrides=[
+        Parameter('scenario', value='paper_open'), Parameter('odom_timeout', value=0.5)])
+    probe, odom, plan, cmds, ex = plan_probe(ros_context, pursuit)
 
     def now():
         return probe.get_clock().now().nanoseconds * 1e-9
@@ -119,17 +127,7 @@ def test_running_free_a_new_plan_is_acted_on_at_once(ros_context):
     created = time.monotonic()
     pursuit = PursuitNode(context=ros_context, namespace='pursuer_0', parameter_overrides=[
         Parameter('scenario', value='paper_open'), Parameter('control_rate', value=0.1)])
-    probe = Node('probe', context=ros_context)
-    odom = probe.create_publisher(Odometry, names.pursuer_topic(0, names.ODOM),
-                                  qos.SENSOR_STREAM)
-    plan = probe.create_publisher(Path, names.pursuer_topic(0, names.PLAN), qos.LATCHED_STATE)
-    cmds = []
-    probe.create_subscription(Twist, names.pursuer_topic(0, names.CMD_VEL),
-                              lambda m: cmds.append((time.monotonic(), m.linear.x,
-                                                     m.angular.z)), qos.COMMAND)
-    ex = SingleThreadedExecutor(context=ros_context)
-    ex.add_node(pursuit)
-    ex.add_node(probe)
+    probe, odom, plan, cmds, ex = plan_probe(ros_context, pursuit)
     assert spin_until(ex, lambda: odom.get_subscription_count() and plan.get_subscription_count()
                       and probe.count_publishers(names.pursuer_topic(0, names.CMD_VEL)),
                       timeout=8.0)
