@@ -22,7 +22,8 @@ commit this work started from), each on its own ``PYTHONPATH`` and ROS domain.
   event), pursuit (its control timer), so what the cadences add is told apart from what
   the transport adds.
 - ``memory``: the RSS of every node (psutil), sampled every few wall seconds over a
-  ``--memory-duration`` lockstep run of the default map (this tree only): first sample after
+  ``--memory-duration`` lockstep run of the default map with targets arriving all the run
+  long (``--memory-arrivals`` per second, the soak's rate) (this tree only): first sample after
   the warm-up (10 % of the run) against the last, per node, and the CPU seconds each node
   used (where the time goes).
 
@@ -77,8 +78,13 @@ def worktree(rev: str) -> Iterator[Path]:
                        capture_output=True)
 
 
-def scenario_file(folder: Path, name: str, duration: float, scale: bool = False) -> Path:
-    """Write the default scenario (or the 20 x 50 one) with ``duration``; return its path."""
+def scenario_file(folder: Path, name: str, duration: float, scale: bool = False,
+                  arrivals: float = 0.0) -> Path:
+    """Write the default scenario (or the 20 x 50 one) with ``duration``; return its path.
+
+    With ``arrivals`` (per second) the scripted targets give way to the random entry model
+    over the whole run, so a long run keeps tracking, replanning and capturing throughout.
+    """
     tree = yaml.safe_load((ROOT / 'src/mp_msgs_py/mp_msgs_py/scenarios/paper.yaml')
                           .read_text())
     tree['name'] = name
@@ -94,6 +100,10 @@ def scenario_file(folder: Path, name: str, duration: float, scale: bool = False)
                            'random': {'rate': 1.0, 'max_count': 50, 'seed': 3,
                                       't_start': 0.0, 't_end': duration}}
         tree['sensing'].update(p_detect=0.9, clutter_rate=0.2)
+    elif arrivals > 0.0:
+        tree['targets'] = {'v_min': tree['targets']['v_min'], 'v_max': tree['targets']['v_max'],
+                           'random': {'rate': arrivals, 'max_count': 10000, 'seed': 1,
+                                      't_start': 0.0, 't_end': duration}}
     path = folder / f'{name}.yaml'
     path.write_text(yaml.safe_dump(tree))
     return path
@@ -315,9 +325,9 @@ def figure_latency(base: Path, folder: Path, duration: float) -> None:
             print(f'  {leg:8s} ' + ';  '.join(cells))
 
 
-def figure_memory(folder: Path, duration: float, period: float) -> None:
+def figure_memory(folder: Path, duration: float, period: float, arrivals: float) -> None:
     """Print every node's RSS after the warm-up and at the end of a long run (this tree)."""
-    scenario = scenario_file(folder, 'memory', duration)
+    scenario = scenario_file(folder, 'memory', duration, arrivals=arrivals)
     samples: dict[str, list[tuple[float, int]]] = {}
     cpu: dict[str, float] = {}
 
@@ -374,6 +384,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument('--latency-duration', type=float, default=60.0)
     parser.add_argument('--memory-duration', type=float, default=3600.0)
     parser.add_argument('--memory-period', type=float, default=5.0)
+    parser.add_argument('--memory-arrivals', type=float, default=0.03,
+                        help='targets per second over the memory run (0: the two scripted)')
     args = parser.parse_args(argv)
     figures = args.figures.split(',')
     with tempfile.TemporaryDirectory(prefix='bench-nodes-') as tmp, worktree(args.base) as base:
@@ -387,7 +399,8 @@ def main(argv: Optional[list[str]] = None) -> int:
         if 'latency' in figures:
             figure_latency(base, folder, args.latency_duration)
         if 'memory' in figures:
-            figure_memory(folder, args.memory_duration, args.memory_period)
+            figure_memory(folder, args.memory_duration, args.memory_period,
+                          args.memory_arrivals)
     return 0
 
 
