@@ -3,7 +3,8 @@
 SIGKILL of the launcher must not leave a node running (they die with it: the kernel's
 parent-death signal and a watcher thread) nor an empty log (written line by line); a
 pursuit stopped (SIGSTOP) for longer than the lockstep timeout makes the sim step without
-it, and the launcher then reports the run as degraded (exit 3) with the steps affected.
+it, and the launcher then reports the run as degraded (exit 3) with the steps affected; a
+pursuit killed under ``--respawn`` is started again and its robot still makes its capture.
 """
 
 import json
@@ -15,11 +16,13 @@ import subprocess
 import time
 
 from conftest import BIN, subprocess_env
+import numpy as np
 import psutil
 import pytest
 import yaml
 
 from mp_bringup.bag import summarize
+from mp_bringup.run_data import load_run
 from mp_msgs_py.scenario import scenario_path
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -128,6 +131,77 @@ def test_a_pursuit_stopped_past_the_lockstep_timeout_makes_a_degraded_run(tmp_pa
     assert f'{len(steps)} lockstep timeouts' in line and 'pursuer_2' in line
     assert f'{steps[0][0]:.2f}' in line
     assert (out / 'summary.txt').is_file()  # the bag is complete: the report is written
+
+
+def test_a_killed_pursuit_is_restarted_and_its_robot_still_catches(tmp_path, ros_domain):
+    # pursuer_3 catches target_0 at 41.65 s in the default run; its pursuit is killed
+    # outright while it observes, long before.
+    proc, out, stdout = launch(tmp_path, ros_domain, '--scenario',
+                               str(short_scenario(tmp_path, 45.0)), '-p',
+                               'sim.lockstep_timeout=1.0', '--respawn', 'pursuit_3',
+                               '--respawn-delay', '0.5')
+    pids: dict[str, int] = {}
+    try:
+        wait_for(lambda: 'target_1 entered S' in sim_log(out), 150, 'the sim at t = 15 s')
+        pids = started_pids(stdout.read_text())
+        os.kill(pids['pursuit_3'], signal.SIGKILL)
+        wait_for(lambda: 'restarted pursuit_3 (pid' in stdout.read_text(), 30, 'the restart')
+        assert proc.wait(timeout=200) == 3, stdout.read_text()[-3000:]
+    finally:
+        proc.kill()
+        for pid in [*pids.values(), *started_pids(stdout.read_text()).values()]:
+            if running(pid):
+                os.kill(pid, signal.SIGKILL)
+    text = stdout.read_text()
+    assert "node 'pursuit_3' stopped with signal 9 before the run ended; restarting it in " \
+        '0.5 s (restart 1 of at most 3)' in text, text[-3000:]
+    new_pid = int(re.search(r'restarted pursuit_3 \(pid (\d+)\)', text)[1])
+    assert new_pid != pids['pursuit_3']
+    line = next(ln for ln in text.splitlines() if 'the run is degraded' in ln)
+    assert line.endswith('restarted pursuit_3 1 time'), line
+    assert text.rstrip().endswith('marco_polo: run degraded (exit 3)')
+    log = (out / 'logs' / 'pursuit_3.log').read_text()
+    before, after = log.split('--- marco_polo: restart 1 ---\n')
+    assert before.strip() and after.strip()  # the first process's lines are kept
+    status = json.loads((out / 'sim_status.json').read_text())
+    # While it was down the sim stepped without it (and only it), after t = 15 s.
+    assert status['lockstep_timeouts'] >= 1
+    assert all(late == [3] and t >= 15.0 for t, late in status['timed_out_steps'])
+    restarted_at = status['timed_out_steps'][-1][0]
+    run = load_run(out / 'bag')
+    # The restarted pursuit drives its robot: it moves after the restart and catches.
+    rows = run.pursuers[3]
+    later = rows[rows[:, 0] > restarted_at + 0.5]
+    assert np.hypot(*(later[-1, 1:3] - later[0, 1:3])) > 0.5
+    assert 0 in {c.target_id for c in run.captures}, run.captures
+
+
+def test_respawn_refuses_the_nodes_whose_state_is_the_run():
+    from mp_bringup.launcher import node_specs, respawn_names
+    from mp_msgs_py.scenario import load_scenario
+    scenario = load_scenario('paper')
+    specs = node_specs(scenario, scenario.source, Path('bag'), True)
+    assert respawn_names(specs, ['planner', 'pursuit']) == {
+        'planner', *(f'pursuit_{i}' for i in range(5))}
+    for name in ('sim', 'recorder', 'tracker'):
+        with pytest.raises(ValueError, match=f'--respawn: {name} cannot be restarted: '):
+            respawn_names(specs, [name])
+    with pytest.raises(ValueError, match="--respawn: no node 'pursuit_9' in this run"):
+        respawn_names(specs, ['pursuit_9'])
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--respawn', 'tracker'], 'tracker cannot be restarted: a new tracker would number'),
+    (['--respawn', 'nobody'], "no node 'nobody' in this run"),
+    (['--respawn', 'planner', '--respawn-limit', '0'], '--respawn-limit in [1, 1000]'),
+    (['--respawn', 'planner', '--in-process'], '--in-process has none'),
+])
+def test_respawn_mistakes_get_one_line_and_exit_2(tmp_path, args, message):
+    done = subprocess.run([str(BIN / 'marco_polo'), '--output', str(tmp_path / 'o'), *args],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.count('\n') == 1 and message in done.stderr, done.stderr
+    assert not (tmp_path / 'o').exists()
 
 
 def test_a_clean_run_is_not_degraded(tmp_path):

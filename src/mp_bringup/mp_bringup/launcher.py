@@ -7,7 +7,13 @@ is stopped (SIGINT, then SIGTERM, then SIGKILL, each with a deadline), the recor
 that the bag is closed with everything in it. Exit codes: 0 the run completed, 1 a node
 failed (or ``--time-limit`` passed), 2 bad input, 3 the run completed degraded (the sim
 stepped without every answer: a lockstep timeout, or the recorder fell behind; the sim's
-status file says which steps), 130 interrupted.
+status file says which steps; or a node was restarted), 130 interrupted.
+
+With ``--respawn`` the planner and pursuits named are started again when they die before
+the run ends (after ``--respawn-delay``, at most ``--respawn-limit`` times each, as
+``launch_ros``'s ``respawn``): a restarted node gets back what it knew from latched and
+periodic topics, and the run goes on, reported degraded with its restarts. The sim, the
+recorder and the tracker are refused (:data:`NOT_RESPAWNABLE`).
 
 The nodes die with the launcher however it ends, also by SIGKILL
 (:func:`mp_msgs_py.nodes.die_with_launcher`: the launcher's pid in their environment), and
@@ -39,7 +45,7 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Any, IO, Mapping, Optional, Sequence
+from typing import Any, Collection, IO, Mapping, Optional, Sequence
 
 import yaml
 
@@ -112,7 +118,8 @@ PURSUIT_GROUP = 'pursuit'
 """In ``--nodes``: every pursuit node of the run."""
 
 
-def select_nodes(specs: list[NodeSpec], wanted: Sequence[str]) -> list[NodeSpec]:
+def select_nodes(specs: list[NodeSpec], wanted: Sequence[str],
+                 option: str = '--nodes') -> list[NodeSpec]:
     """Return the specs of ``wanted`` (this host's part of the run), in start order.
 
     A name is a node's (``recorder``, ``tracker``, ``planner``, ``sim``, ``pursuit_<i>``) or
@@ -135,11 +142,40 @@ def select_nodes(specs: list[NodeSpec], wanted: Sequence[str]) -> list[NodeSpec]
         else:
             offered = [n for n in known if n not in pursuits] + (
                 [PURSUIT_GROUP, f'{pursuits[0]}..{pursuits[-1]}'] if pursuits else [])
-            raise ValueError(f'--nodes: no node {name!r} in this run (nodes: '
+            raise ValueError(f'{option}: no node {name!r} in this run (nodes: '
                              f'{", ".join(offered)})')
     if not chosen:
-        raise ValueError('--nodes: names no node')
+        raise ValueError(f'{option}: names no node')
     return [s for s in specs if s.name in chosen]
+
+
+NOT_RESPAWNABLE = {
+    'sim': 'its world is the run',
+    'recorder': 'a new recorder would start a new bag',
+    'tracker': 'a new tracker would number its tracks from 0 again, and the planner and '
+               'the pursuits know the old tracks by those numbers',
+}
+"""The nodes that ``--respawn`` refuses, and why. The planner and the pursuits get back
+what they knew from the others' latched and periodic topics (plans and targets latched,
+captures kept for late joiners, tracks, event counts and odometry at every update)."""
+
+
+def respawn_names(specs: list[NodeSpec], wanted: Sequence[str]) -> set[str]:
+    """Return the names of the nodes of ``wanted`` that may be restarted (``--respawn``).
+
+    Names as for :func:`select_nodes`, among ``specs`` (this host's part of the run).
+
+    Raises:
+        ValueError: naming a name that is not a node of ``specs``, or a node that cannot be
+            restarted (:data:`NOT_RESPAWNABLE`), and why.
+
+    """
+    chosen = select_nodes(specs, wanted, option='--respawn')
+    for spec in chosen:
+        if spec.name in NOT_RESPAWNABLE:
+            raise ValueError(f'--respawn: {spec.name} cannot be restarted: '
+                             f'{NOT_RESPAWNABLE[spec.name]}')
+    return {spec.name for spec in chosen}
 
 
 def node_parameters(assignments: Sequence[str]) -> dict[str, dict[str, Any]]:
@@ -269,13 +305,18 @@ class Process:
     """A running node whose output is prefixed, shown and logged."""
 
     def __init__(self, spec: NodeSpec, env: dict, log_dir: Path, out: IO[str],
-                 command: Optional[list[str]] = None):
+                 command: Optional[list[str]] = None, restart: int = 0):
+        """Start ``spec``; ``restart`` > 0: its restart number (its log is appended to)."""
         self.spec = spec
+        self.restart = restart
         self.lines: list[str] = []
         self.command = command_line(spec) if command is None else command
         log_dir.mkdir(parents=True, exist_ok=True)
         # Line buffered: a launcher killed outright leaves every line written so far.
-        self._log = open(log_dir / f'{spec.name}.log', 'w', encoding='utf-8', buffering=1)
+        self._log = open(log_dir / f'{spec.name}.log', 'a' if restart else 'w',
+                         encoding='utf-8', buffering=1)
+        if restart:
+            self._log.write(f'--- marco_polo: restart {restart} ---\n')
         # The environment is passed through whole: the ROS wheels' bootstrap hook needs
         # LD_LIBRARY_PATH together with its guard variable.
         self.popen = subprocess.Popen(
@@ -426,12 +467,18 @@ def _domain(env: Mapping[str, str]) -> Optional[int]:
 
 def run(specs: list[NodeSpec], output: Path, out: IO[str] = sys.stdout,
         env: Optional[dict] = None, time_limit: Optional[float] = None,
-        end: Optional[float] = None) -> int:
+        end: Optional[float] = None, respawn: Collection[str] = frozenset(),
+        respawn_delay: float = 1.0, respawn_limit: int = 3) -> int:
     """Start ``specs``, wait for the sim to finish or a node to fail, stop them all.
 
     Returns 0 when the sim finished, 3 when it finished but its status file says the run
-    was degraded, 1 when a node failed (or ``time_limit`` wall seconds passed), 130 on
-    Ctrl-C. Without the sim among ``specs`` (it runs on another host), the sim is followed
+    was degraded or a node was restarted, 1 when a node failed (or ``time_limit`` wall
+    seconds passed), 130 on Ctrl-C. A node named in ``respawn`` (:func:`respawn_names`)
+    that dies before the run ends is started again after ``respawn_delay`` wall seconds,
+    at most ``respawn_limit`` times (as ``launch_ros``'s ``respawn``), except after exit
+    code 2 (bad input: it would fail again); its log goes on in the same file. In lockstep
+    the sim steps without it until it is back (lockstep timeouts), so the run is reported
+    degraded. Without the sim among ``specs`` (it runs on another host), the sim is followed
     on ``/clock`` (:class:`SimWatch`): finished once its time reached ``end`` (the
     scenario's duration) and it left the graph, or :data:`END_GRACE` after that time; a
     sim that leaves before (its host ended, the link is down) is reported and waited for
@@ -460,6 +507,10 @@ def run(specs: list[NodeSpec], output: Path, out: IO[str] = sys.stdout,
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set())
     previous_term = signal.signal(signal.SIGTERM, lambda *_: interrupted.set())
     started = time.monotonic()
+    restarts: dict[str, int] = {}
+    """Restarts so far, by node."""
+    pending: dict[str, float] = {}
+    """Nodes to restart, by name: when (monotonic)."""
     try:
         for spec, command in zip(specs, commands):
             procs.append(Process(spec, env, output / 'logs', out, command))
@@ -483,22 +534,44 @@ def run(specs: list[NodeSpec], output: Path, out: IO[str] = sys.stdout,
             sim = next((p for p in ended if p.spec.name == 'sim'), None)
             if sim is not None and sim.popen.returncode == 0:
                 status_file = sim.spec.params.get('status_file')
-                why = degradation(Path(status_file)) if status_file else None
-                if why is not None:
-                    out.write(f'marco_polo: the run is degraded: {why}\n')
+                why = [degradation(Path(status_file)) if status_file else None]
+                if restarts:
+                    why.append('restarted ' + ', '.join(
+                        f'{name} {k} time{"s" if k > 1 else ""}'
+                        for name, k in sorted(restarts.items())))
+                if any(why):
+                    out.write(f'marco_polo: the run is degraded: '
+                              f'{"; ".join(w for w in why if w)}\n')
                     status = DEGRADED
                 break
-            failed = [p for p in ended if p.spec.essential]
+            failed = [p for p in ended if p.spec.essential and p.spec.name not in pending]
+            for p in [p for p in failed if _restartable(p, respawn, restarts, respawn_limit)]:
+                failed.remove(p)
+                p.close()
+                restarts[p.spec.name] = restarts.get(p.spec.name, 0) + 1
+                pending[p.spec.name] = time.monotonic() + respawn_delay
+                out.write(f'marco_polo: node {p.spec.name!r} stopped with '
+                          f'{_how(p.popen.returncode)} before the run ended; restarting it in '
+                          f'{respawn_delay:g} s (restart {restarts[p.spec.name]} of at most '
+                          f'{respawn_limit}); last output:\n')
+                for line in p.lines[-10:]:
+                    out.write(f'    {line}\n')
             if failed:
                 p = failed[0]
                 code = p.popen.returncode
-                why = f'signal {-code}' if code < 0 else f'exit code {code}'
-                out.write(f'marco_polo: node {p.spec.name!r} stopped with {why} before the run '
-                          f'ended; last output:\n')
+                out.write(f'marco_polo: node {p.spec.name!r} stopped with {_how(code)} before '
+                          f'the run ended; last output:\n')
                 for line in p.lines[-10:]:
                     out.write(f'    {line}\n')
                 status = 1 if code != 2 else 2
                 break
+            for name, at in list(pending.items()):
+                if time.monotonic() >= at:
+                    k = next(i for i, p in enumerate(procs) if p.spec.name == name)
+                    procs[k] = Process(procs[k].spec, env, output / 'logs', out,
+                                       procs[k].command, restart=restarts[name])
+                    del pending[name]
+                    out.write(f'marco_polo: restarted {name} (pid {procs[k].popen.pid})\n')
             if watch is not None:
                 watch.poll(0.05)
             else:
@@ -516,6 +589,16 @@ def run(specs: list[NodeSpec], output: Path, out: IO[str] = sys.stdout,
             if p.spec.name == 'recorder' and 'output' in p.spec.params:
                 repair_if_needed(Path(p.spec.params['output']), p.popen.returncode, out)
     return status
+
+
+def _how(code: int) -> str:
+    return f'signal {-code}' if code < 0 else f'exit code {code}'
+
+
+def _restartable(p: Process, respawn: Collection[str], restarts: Mapping[str, int],
+                 limit: int) -> bool:
+    return (p.spec.name in respawn and p.popen.returncode != 2
+            and restarts.get(p.spec.name, 0) < limit)
 
 
 class _RemoteSim:
@@ -599,6 +682,14 @@ def build_parser() -> argparse.ArgumentParser:
                         '(recorder, sim, tracker, planner, pursuit = every pursuit, or '
                         'pursuit_<i>); the other hosts run the rest with the same scenario '
                         'and options (default: every node)')
+    parser.add_argument('--respawn', default=None, metavar='NODE[,NODE...]',
+                        help='restart these nodes when they die before the run ends '
+                        '(planner, pursuit = every pursuit, or pursuit_<i>); the run then '
+                        'ends degraded (exit 3), the restarts reported')
+    parser.add_argument('--respawn-delay', type=float, default=1.0, metavar='S',
+                        help='wall seconds before a restart (default: %(default)s)')
+    parser.add_argument('--respawn-limit', type=int, default=3, metavar='N',
+                        help='restarts of each node at most (default: %(default)s)')
     return parser
 
 
@@ -633,6 +724,22 @@ def main(argv: Optional[list[str]] = None) -> int:
             print(f'marco_polo: error: {exc}', file=sys.stderr)
             return 2
         part = " (this host's part of the run: --nodes)"
+    respawn: set[str] = set()
+    if args.respawn is not None:
+        if args.in_process:
+            print('marco_polo: error: --respawn restarts node processes; --in-process has none',
+                  file=sys.stderr)
+            return 2
+        if not (0.0 <= args.respawn_delay <= 600.0) or not (1 <= args.respawn_limit <= 1000):
+            print('marco_polo: error: --respawn-delay must be in [0, 600] s and '
+                  '--respawn-limit in [1, 1000]', file=sys.stderr)
+            return 2
+        try:
+            respawn = respawn_names(specs, [n.strip() for n in args.respawn.split(',')
+                                            if n.strip()])
+        except ValueError as exc:
+            print(f'marco_polo: error: {exc}', file=sys.stderr)
+            return 2
     try:
         prepare_output(output)
     except (FileExistsError, OSError) as exc:
@@ -652,7 +759,9 @@ def main(argv: Optional[list[str]] = None) -> int:
         print('marco_polo: run completed (exit 0)')
         return 0
     print(f'marco_polo: {scenario.name}: {", ".join(s.name for s in specs)} -> {output}{part}')
-    status = run(specs, output, time_limit=args.time_limit, end=scenario.duration)
+    status = run(specs, output, time_limit=args.time_limit, end=scenario.duration,
+                 respawn=respawn, respawn_delay=args.respawn_delay,
+                 respawn_limit=args.respawn_limit)
     if status in (0, DEGRADED) and any(s.name == 'recorder' for s in specs):
         from mp_bringup.report import write_report
         report = write_report(scenario, bag, output, args.animation)
