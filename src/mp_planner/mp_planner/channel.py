@@ -11,8 +11,9 @@ telescope, so its reward is ``w1 |credited tracks| + w2 gain(last cell) - w3 len
 :func:`best_channel` returns the simple path of maximum reward. It is a best-first
 branch-and-bound over simple paths (A* with an admissible heuristic): the bound of a partial
 path is the exact optimum of the relaxation in which cells may be revisited, computed once
-for every (cell, credited set) state by a multi-source Dijkstra over the reversed product
-graph (edge costs ``w3 d >= 0``). The search stops when no open path's bound exceeds the
+for every (cell, credited set) state as a shortest path over the reversed product graph
+(edge costs ``w3 d >= 0``; :func:`_bounds`: numpy rounds over all states, the values of a
+multi-source Dijkstra to the bit). The search stops when no open path's bound exceeds the
 best reward found, which is then the maximum.
 """
 
@@ -23,6 +24,7 @@ import math
 from typing import Mapping, Sequence
 
 import networkx as nx
+import numpy as np
 from shapely.geometry import LineString
 from shapely.geometry.base import BaseGeometry
 from shapely.prepared import prep
@@ -75,13 +77,65 @@ def channel_reward(graph: nx.Graph, cells: Sequence[int], start_xy: Sequence[flo
     return total
 
 
+def _bounds(cells: list, nbrs: Mapping[int, list], mask: Mapping[int, int],
+            g: Mapping[int, float], ones: list[int], w1: float, w2: float,
+            w3: float) -> list[list[float]]:
+    """Return, per cell of ``cells``, the label of every credited set m (a list indexed by m).
+
+    The label of (c, m) is minus the bound: the minimum over walks from (c, m) to a state
+    (t, M) of ``-(w1 |M| + w2 g[t]) + w3 dist``, entering a cell adding its tracks. It is
+    the least solution of ``label(c, m) = min(terminal, label(n, m | mask[n]) + w3 d)``,
+    found by Bellman-Ford rounds over all states at once (numpy), each round relaxing only
+    the arcs out of cells whose labels changed in the previous one. Every value is a sum
+    along one walk, added in the same order as a Dijkstra search would (from the walk's end,
+    ``label + w3 d``): the least solution is unique, so the labels are those of that search
+    to the last bit, for every state, even those no walk reaches (which never propagate).
+    """
+    n, layers = len(cells), len(ones)
+    at = {c: i for i, c in enumerate(cells)}
+    gains = np.array([g[c] for c in cells], dtype=float)
+    label = -(w1 * np.array(ones, dtype=float)[None, :] + w2 * gains[:, None])
+    src, dst, step = [], [], []
+    for c2 in cells:
+        i2 = at[c2]
+        for c, d in nbrs[c2]:
+            src.append(i2)
+            dst.append(at[c])
+            step.append(w3 * d)
+    if not src:
+        return label.tolist()
+    dst_a = np.array(dst)
+    order = np.argsort(dst_a, kind='stable')  # grouped by the cell relaxed: one reduceat
+    src_a, dst_a, step_a = np.array(src)[order], dst_a[order], np.array(step)[order]
+    cell_mask = np.array([mask[c] for c in cells], dtype=np.int64)
+    # The state an arc into (src, m | mask[src]) comes from, for every m: the only valid one.
+    read = np.arange(layers)[None, :] | cell_mask[src_a][:, None]
+    changed = np.ones(n, bool)
+    while True:
+        arcs = np.flatnonzero(changed[src_a])
+        if not len(arcs):
+            break
+        cost = label[src_a[arcs][:, None], read[arcs]] + step_a[arcs][:, None]
+        into = dst_a[arcs]
+        first = np.flatnonzero(np.concatenate([[True], into[1:] != into[:-1]]))
+        best = np.minimum.reduceat(cost, first, axis=0)
+        targets = into[first]
+        lower = best < label[targets]
+        changed = np.zeros(n, bool)
+        changed[targets[lower.any(axis=1)]] = True
+        label[targets] = np.where(lower, best, label[targets])
+    return label.tolist()
+
+
 def best_channel(graph: nx.Graph, start: int, start_xy: Sequence[float],
                  gain: Mapping[int, float], observe: Mapping[int, frozenset],
                  weights: Weights) -> Channel:
     """Return the simple path from ``start`` of maximum reward (see the module doc)."""
+    if weights.w3 < 0.0:
+        raise ValueError(f'w3 must be >= 0 (the bounds need arc costs >= 0), got {weights.w3}')
     tracks = sorted(set().union(*observe.values()) if observe else set())[:MAX_CREDITED_TRACKS]
     bit = {j: 1 << i for i, j in enumerate(tracks)}
-    component = nx.node_connected_component(graph, start)
+    component = list(nx.node_connected_component(graph, start))
     mask = {c: sum(bit[j] for j in observe.get(c, ()) if j in bit) for c in component}
     xy = {c: graph.nodes[c]['centroid'] for c in component}
     xy_start = tuple(start_xy)
@@ -101,44 +155,17 @@ def best_channel(graph: nx.Graph, start: int, start_xy: Sequence[float],
             out.append((n, d))
         nbrs[c] = out
 
+    full = (1 << len(tracks)) - 1
+    ones = [bin(m).count('1') for m in range(full + 1)]
+    rows = _bounds(component, nbrs, mask, g, ones, w1, w2, w3)
+    row = dict(zip(component, rows))
+
     def terminal(c: int, m: int) -> float:
         return w1 * ones[m] + w2 * g[c]
 
-    # bound[(c, m)] = max over walks from (c, m) to (t, M) of terminal(t, M) - w3 dist.
-    full = (1 << len(tracks)) - 1
-    ones = [bin(m).count('1') for m in range(full + 1)]
-    # Labels per cell, indexed by m (the same values as a dict of (c, m), read faster).
-    labels = {c: [-(w1 * ones[m] + w2 * g[c]) for m in range(full + 1)] for c in component}
-    heap = [(labels[c][m], c, m) for c in component for m in range(full + 1)]
-    heapq.heapify(heap)
-    pop, push = heapq.heappop, heapq.heappush
-    while heap:
-        lab, c2, m2 = pop(heap)
-        # An entry is pushed only below its state's label, and a popped state's label never
-        # falls again (costs grow by w3 d >= 0): the entry that is not stale is its last.
-        if lab > labels[c2][m2]:
-            continue
-        k2 = mask[c2]
-        if m2 & k2 != k2:
-            continue  # no walk enters c2 without crediting its tracks
-        fixed, free_bits = m2 & ~k2, m2 & k2
-        for c, d in nbrs[c2]:
-            cost = lab + w3 * d
-            into = labels[c]
-            sub = free_bits
-            while True:  # every m with m | mask[c2] == m2
-                m = fixed | sub
-                if cost < into[m]:
-                    into[m] = cost
-                    push(heap, (cost, c, m))
-                if sub == 0:
-                    break
-                sub = (sub - 1) & free_bits
-    label = {(c, m): v for c, row in labels.items() for m, v in enumerate(row)}
-
     best = Channel((start,), frozenset(), 0.0, w2 * g[start])
     tie = itertools.count()
-    open_paths = [(label[(start, 0)], 0, next(tie), (start,), 0, 0.0)]
+    open_paths = [(row[start][0], 0, next(tie), (start,), 0, 0.0)]
     while open_paths:
         neg_bound, _, _, path, m, length = heapq.heappop(open_paths)
         if -neg_bound <= best.reward + 1e-12:
@@ -153,7 +180,7 @@ def best_channel(graph: nx.Graph, start: int, start_xy: Sequence[float],
             if value > best.reward + 1e-12:
                 best = Channel(path + (n,), frozenset(j for j in tracks if m2 & bit[j]), l2,
                                value)
-            bound = -label[(n, m2)] - w3 * l2
+            bound = -row[n][m2] - w3 * l2
             if bound > best.reward + 1e-12:
                 # Deeper paths first among equal bounds: with w3 = 0 all bounds tie.
                 heapq.heappush(open_paths, (-bound, -len(path), next(tie), path + (n,), m2,
