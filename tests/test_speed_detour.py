@@ -1,0 +1,113 @@
+"""The detour planner's fast paths (issue 15) against GEOS and the plain formula they replace."""
+
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+import shapely
+
+from mp_msgs_py.scenario import load_scenario
+from mp_msgs_py.workspace import free_space
+from mp_pursuit.detour import _clear, _clear_rows, DetourPlanner
+
+
+def _free_spaces():
+    paper = load_scenario('paper')
+    square = [(0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0)]
+    yield 'paper', free_space(paper.boundary, paper.obstacles, 0.125)
+    yield 'paper_open', free_space(square, [], 0.125)
+    # A wall across S: two parts (a multipolygon).
+    yield 'split', free_space(square, [[(-1.0, 4.5), (11.0, 4.5), (11.0, 5.5), (-1.0, 5.5)]],
+                              0.125)
+    # Obstacles that merge and touch S's shrunk edge.
+    yield 'merged', free_space(square, [[(2.0, 2.0), (4.0, 2.0), (4.0, 4.0), (2.0, 4.0)],
+                                        [(3.9, 3.0), (6.0, 3.0), (6.0, 5.0)],
+                                        [(8.0, 0.0), (10.0, 0.0), (9.0, 2.0)]], 0.25)
+
+
+FREE = dict(_free_spaces())
+PLANNERS = {name: DetourPlanner(free) for name, free in FREE.items()}
+
+
+def _probes(free, rng) -> np.ndarray:
+    """Points anywhere, on vertices, on edges' midpoints and just off them."""
+    xy = shapely.get_coordinates(free.boundary)
+    mid = 0.5 * (xy[:-1] + xy[1:])
+    return np.concatenate([rng.uniform(-0.5, 10.5, (30, 2)), xy[::7], mid[::5],
+                           mid[::11] + 1e-12, xy[::13] - 1e-13])
+
+
+@pytest.mark.parametrize('name', sorted(FREE))
+def test_covers_is_geos_covers(name):
+    planner, free = PLANNERS[name], FREE[name]
+    ends = planner._xy
+    for p in _probes(free, np.random.default_rng(1)):
+        here = np.repeat([p], len(ends), axis=0)
+        lines = shapely.linestrings(np.stack([here, ends], axis=1))
+        assert np.array_equal(planner._covers(here, ends), shapely.covers(free, lines))
+
+
+@pytest.mark.parametrize('name', sorted(FREE))
+def test_visibility_graph_is_every_covered_vertex_pair(name):
+    planner, free = PLANNERS[name], FREE[name]
+    xy = planner._xy
+    i, j = np.triu_indices(len(xy), k=1)
+    seen = shapely.covers(free, shapely.linestrings(np.stack([xy[i], xy[j]], axis=1)))
+    assert np.array_equal(planner._edges, np.stack([i[seen], j[seen]], axis=1))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.floats(-1.0, 11.0), st.floats(-1.0, 11.0),
+                          st.floats(-0.1, 3.0)), min_size=1, max_size=6),
+       st.sampled_from(sorted(FREE)))
+def test_clear_is_the_plain_formula(discs, name):
+    planner = PLANNERS[name]
+    a, b = planner._ends
+    d = np.array(discs, dtype=float)
+    assert np.array_equal(_clear(a, b, d, planner._boxes), _clear_rows(a, b, d))
+    assert np.array_equal(_clear(a, b, d), _clear_rows(a, b, d))
+
+
+@pytest.mark.parametrize('name', sorted(FREE))
+def test_route_is_a_plain_dijkstra_on_geos_visibility(name):
+    """The route against one built from GEOS's covers and the plain clearance formula."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    planner, free = PLANNERS[name], FREE[name]
+    xy, n = planner._xy, len(planner._xy)
+    rng = np.random.default_rng(2)
+    for _ in range(15):
+        start, goal = rng.uniform(0.0, 10.0, 2), rng.uniform(0.0, 10.0, 2)
+        discs = np.column_stack([rng.uniform(0.0, 10.0, (3, 2)), rng.uniform(0.1, 0.6, 3)])
+        edges = planner._edges
+        ok = _clear_rows(xy[edges[:, 0]], xy[edges[:, 1]], discs)
+        rows, cols, weights = [edges[ok, 0]], [edges[ok, 1]], [planner._length[ok]]
+        relaxed = []
+        for node, p in ((n, start), (n + 1, goal)):
+            own = discs.copy()
+            own[:, 2] = np.minimum(discs[:, 2], np.hypot(*(discs[:, :2] - p).T) - 1e-9)
+            relaxed.append(own)
+            here = np.repeat([p], n, axis=0)
+            seen = shapely.covers(free, shapely.linestrings(np.stack([here, xy], axis=1))) & \
+                _clear_rows(here, xy, own)
+            idx = np.flatnonzero(seen)
+            rows.append(np.full(len(idx), node))
+            cols.append(idx)
+            weights.append(np.maximum(np.hypot(*(xy[idx] - p).T), 1e-12))
+        graph = csr_matrix((np.concatenate(weights),
+                            (np.concatenate(rows), np.concatenate(cols))), shape=(n + 2, n + 2))
+        dist, pred = dijkstra(graph, directed=False, indices=n, return_predecessors=True)
+        route = planner.route(start, goal, [tuple(d) for d in discs])
+        both = np.minimum(*relaxed)
+        if shapely.covers(free, shapely.linestrings([start, goal])) and \
+                _clear_rows(start[None], goal[None], both).all():
+            assert route == [tuple(goal)]
+            continue
+        if not np.isfinite(dist[n + 1]):
+            assert route is None
+            continue
+        path, node = [], pred[n + 1]
+        while node != n:
+            path.append(planner._vertices[node])
+            node = pred[node]
+        assert route == path[::-1] + [tuple(goal)]
