@@ -4,7 +4,8 @@ SIGKILL of the launcher must not leave a node running (they die with it: the ker
 parent-death signal and a watcher thread) nor an empty log (written line by line); a
 pursuit stopped (SIGSTOP) for longer than the lockstep timeout makes the sim step without
 it, and the launcher then reports the run as degraded (exit 3) with the steps affected; a
-pursuit killed under ``--respawn`` is started again and its robot still makes its capture.
+pursuit or the planner killed under ``--respawn`` is started again and the capture is
+still made.
 """
 
 import json
@@ -133,19 +134,22 @@ def test_a_pursuit_stopped_past_the_lockstep_timeout_makes_a_degraded_run(tmp_pa
     assert (out / 'summary.txt').is_file()  # the bag is complete: the report is written
 
 
-def test_a_killed_pursuit_is_restarted_and_its_robot_still_catches(tmp_path, ros_domain):
-    # pursuer_3 catches target_0 at 41.65 s in the default run; its pursuit is killed
-    # outright while it observes, long before.
+@pytest.mark.parametrize('node, late', [('pursuit_3', [3]), ('planner', [0, 1, 2, 3, 4])])
+def test_a_killed_stage_is_restarted_and_the_run_still_catches(tmp_path, ros_domain, node,
+                                                                  late):
+    # pursuer_3 catches target_0 at 41.65 s in the default run; the node is killed outright
+    # once t >= 15 s, long before. Without the planner every pursuit waits for it. A
+    # restarted planner has lost what it had planned, so the capture may come later.
     proc, out, stdout = launch(tmp_path, ros_domain, '--scenario',
-                               str(short_scenario(tmp_path, 45.0)), '-p',
-                               'sim.lockstep_timeout=1.0', '--respawn', 'pursuit_3',
+                               str(short_scenario(tmp_path, 60.0)), '-p',
+                               'sim.lockstep_timeout=1.0', '--respawn', node,
                                '--respawn-delay', '0.5')
     pids: dict[str, int] = {}
     try:
         wait_for(lambda: 'target_1 entered S' in sim_log(out), 150, 'the sim at t = 15 s')
         pids = started_pids(stdout.read_text())
-        os.kill(pids['pursuit_3'], signal.SIGKILL)
-        wait_for(lambda: 'restarted pursuit_3 (pid' in stdout.read_text(), 30, 'the restart')
+        os.kill(pids[node], signal.SIGKILL)
+        wait_for(lambda: f'restarted {node} (pid' in stdout.read_text(), 30, 'the restart')
         assert proc.wait(timeout=200) == 3, stdout.read_text()[-3000:]
     finally:
         proc.kill()
@@ -153,27 +157,28 @@ def test_a_killed_pursuit_is_restarted_and_its_robot_still_catches(tmp_path, ros
             if running(pid):
                 os.kill(pid, signal.SIGKILL)
     text = stdout.read_text()
-    assert "node 'pursuit_3' stopped with signal 9 before the run ended; restarting it in " \
+    assert f"node '{node}' stopped with signal 9 before the run ended; restarting it in " \
         '0.5 s (restart 1 of at most 3)' in text, text[-3000:]
-    new_pid = int(re.search(r'restarted pursuit_3 \(pid (\d+)\)', text)[1])
-    assert new_pid != pids['pursuit_3']
+    new_pid = int(re.search(rf'restarted {node} \(pid (\d+)\)', text)[1])
+    assert new_pid != pids[node]
     line = next(ln for ln in text.splitlines() if 'the run is degraded' in ln)
-    assert line.endswith('restarted pursuit_3 1 time'), line
+    assert line.endswith(f'restarted {node} 1 time'), line
     assert text.rstrip().endswith('marco_polo: run degraded (exit 3)')
-    log = (out / 'logs' / 'pursuit_3.log').read_text()
+    log = (out / 'logs' / f'{node}.log').read_text()
     before, after = log.split('--- marco_polo: restart 1 ---\n')
     assert before.strip() and after.strip()  # the first process's lines are kept
     status = json.loads((out / 'sim_status.json').read_text())
-    # While it was down the sim stepped without it (and only it), after t = 15 s.
+    # While it was down the sim stepped without the pursuits it held up, after t = 15 s.
     assert status['lockstep_timeouts'] >= 1
-    assert all(late == [3] and t >= 15.0 for t, late in status['timed_out_steps'])
+    assert all(set(who) <= set(late) and t >= 15.0 for t, who in status['timed_out_steps'])
     restarted_at = status['timed_out_steps'][-1][0]
     run = load_run(out / 'bag')
-    # The restarted pursuit drives its robot: it moves after the restart and catches.
+    # After the restart pursuer_3 is driven (by its pursuit, on the planner's plan) and
+    # catches.
     rows = run.pursuers[3]
     later = rows[rows[:, 0] > restarted_at + 0.5]
     assert np.hypot(*(later[-1, 1:3] - later[0, 1:3])) > 0.5
-    assert 0 in {c.target_id for c in run.captures}, run.captures
+    assert 0 in {c.target_id for c in run.captures}, (run.captures, status, after[-3000:])
 
 
 def test_respawn_refuses_the_nodes_whose_state_is_the_run():
