@@ -353,8 +353,11 @@ def figure_memory(folder: Path, duration: float, period: float, arrivals: float)
             time.sleep(period)
     run = Run(ROOT, scenario, folder / 'memory', on_nodes=lambda p: threading.Thread(
         target=watch, args=(p,), daemon=True).start(), time_limit=duration * 3 + 600)
+    finished = next((ln.split('finished: ', 1)[1] for ln in run.log.splitlines()
+                     if '[sim]: finished: ' in ln), 'no end of run in its log')
     print(f'memory, {duration:g} s simulated in lockstep, {run.wall:.0f} s wall (exit '
-          f'{run.code}): RSS after the warm-up (10 % of the samples) -> at the end')
+          f'{run.code}; the sim: {finished}): RSS after the warm-up (10 % of the samples) '
+          '-> at the end')
     for name in sorted(samples):
         s = samples[name]
         first = s[max(0, len(s) // 10)][1]
