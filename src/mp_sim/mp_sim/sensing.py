@@ -37,15 +37,21 @@ def sense(t: float, sensing: Sensing, sensor_xy: np.ndarray, radii: np.ndarray,
     cov = (sigma * sigma, 0.0, 0.0, sigma * sigma)
     out: list[LabelledDetection] = []
     target_xy = np.asarray(target_xy, dtype=float).reshape(-1, 2)
-    for i, (centre, r) in enumerate(zip(np.asarray(sensor_xy, dtype=float), radii)):
-        inside = np.flatnonzero(np.hypot(*(target_xy - centre).T) <= r) if len(target_xy) \
+    sensor_xy = np.asarray(sensor_xy, dtype=float).reshape(-1, 2)
+    # A sensor with no target within its radius (and a margin) in x and in y sees none.
+    reach = np.asarray(radii, dtype=float)[:, None] + 1e-9
+    near = np.any((np.abs(target_xy[None, :, 0] - sensor_xy[:, None, 0]) <= reach) &
+                  (np.abs(target_xy[None, :, 1] - sensor_xy[:, None, 1]) <= reach), axis=1)
+    for i, (centre, r) in enumerate(zip(sensor_xy, radii)):
+        inside = np.flatnonzero(np.hypot(*(target_xy - centre).T) <= r) if near[i] \
             else np.empty(0, dtype=int)
-        hit = rng.random(len(inside)) < sensing.p_detect
-        noise = rng.normal(0.0, sigma, size=(len(inside), 2))
-        for j, n in zip(inside[hit], noise[hit]):
-            x, y = target_xy[j] + n
-            out.append(LabelledDetection(Detection(t, i, float(x), float(y), cov),
-                                         int(target_ids[j])))
+        if len(inside):  # (a draw of no numbers leaves the generator as it is)
+            hit = rng.random(len(inside)) < sensing.p_detect
+            noise = rng.normal(0.0, sigma, size=(len(inside), 2))
+            for j, n in zip(inside[hit], noise[hit]):
+                x, y = target_xy[j] + n
+                out.append(LabelledDetection(Detection(t, i, float(x), float(y), cov),
+                                             int(target_ids[j])))
         n_false = rng.poisson(sensing.clutter_rate / sensing.rate) if sensing.clutter_rate \
             else 0
         if n_false:

@@ -75,8 +75,9 @@ class World:
 
     def pursuer_states(self) -> list[UnicycleState]:
         """Return every pursuer's pose and the inputs applied during the last step."""
-        return [UnicycleState(float(a), float(b), float(c), float(d), float(e))
-                for a, b, c, d, e in zip(self.x, self.y, self.theta, self.v, self.w)]
+        return [UnicycleState(a, b, c, d, e) for a, b, c, d, e in zip(
+            self.x.tolist(), self.y.tolist(), self.theta.tolist(), self.v.tolist(),
+            self.w.tolist())]
 
     def target_states(self) -> list[TargetState]:
         """Return the targets inside S now, by id."""
@@ -114,6 +115,15 @@ class World:
         static = self._checker.static_hits(nx, ny, self.platform_radius)
         # Valid until a pursuer is held back (new_xy changes): then pair by pair again.
         pairs: Optional[np.ndarray] = overlaps(new_xy, self.platform_radius)
+        if not pairs.any() and all(hit is None for hit in static):
+            # Nobody touches anything (most steps): every pursuer moves, as the loop below
+            # would move each (the same distance, math.hypot of the same differences).
+            self._contact = [False] * len(nx)
+            self.distance += [math.hypot(a, b) for a, b in zip((nx - self.x).tolist(),
+                                                               (ny - self.y).tolist())]
+            self.x[:], self.y[:], self.theta[:] = nx, ny, nth
+            self.v[:], self.w[:] = v, w
+            return
         for i in range(len(nx)):
             other = static[i]
             if other is None:
@@ -154,10 +164,16 @@ class World:
 
     def _update_captures(self, ev: StepEvents) -> None:
         sc = self.scenario
-        for target in self.target_states():
-            d = np.hypot(self.x - target.x, self.y - target.y)
-            nearest = int(np.argmin(d))
-            if d[nearest] >= sc.capture_threshold:
+        targets = self.target_states()
+        if not targets:
+            return
+        # Every target's distances at once: row k is what np.hypot gives for target k alone.
+        d = np.hypot(self.x[None, :] - np.array([s.x for s in targets])[:, None],
+                     self.y[None, :] - np.array([s.y for s in targets])[:, None])
+        nearest_of = np.argmin(d, axis=1).tolist()
+        for k, target in enumerate(targets):
+            nearest = nearest_of[k]
+            if d[k, nearest] >= sc.capture_threshold:
                 self._close_since.pop(target.target_id, None)
                 continue
             since = self._close_since.setdefault(target.target_id, ev.t)
