@@ -552,14 +552,65 @@ def coverage_batch(boundary: np.ndarray, configurations: np.ndarray, radii: np.n
     return np.sum(measure.reshape(count, m) * w, axis=1) / np.pi
 
 
+def _shifted_ends(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return every row's interval ends (an empty interval's both at -pi/2), shifted by 4 a row.
+
+    Returned: the shifted ends (nodes, 2 n), sorted within each row, and the shifts (nodes,);
+    see :func:`_ranks`.
+    """
+    valid = hi > lo
+    ends = np.sort(np.concatenate([np.where(valid, lo, -HALF_PI), np.where(valid, hi, -HALF_PI)],
+                                  axis=1), axis=1)
+    shift = 4.0 * np.arange(lo.shape[0])
+    return ends + shift[:, None], shift
+
+
+def _ranks(shifted: np.ndarray, shift: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Return, per query ``x`` (candidates, nodes), how many of its row's ends are <= it.
+
+    Rows are sorted within [-pi/2, pi/2]; shifted by 4 per row they are sorted as one
+    array, so one searchsorted ranks every query in its own row: the comparisons are of the
+    shifted values (``end + shift <= x + shift``, as rounded). With few ends a row, counting
+    them one end at a time (the same comparisons) is faster than that search.
+    """
+    x = x + shift[None, :]
+    width = shifted.shape[1]
+    if width > 16:
+        return np.searchsorted(shifted.ravel(), x, side='right') - \
+            width * np.arange(len(shift))[None, :]
+    count = np.zeros(x.shape, np.intp)
+    for column in np.ascontiguousarray(shifted.T):
+        count += column[None, :] <= x
+    return count
+
+
+def end_ranks(lo: np.ndarray, hi: np.ndarray, cand_lo: np.ndarray,
+              cand_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return where the candidates' interval ends fall among all the sensors' ends.
+
+    ``lo, hi`` (nodes, n) are the sensors' intervals, ``cand_lo, cand_hi`` (nodes,
+    candidates) the candidates' (both from :func:`heading_intervals`); returned, per
+    (candidate, node), how many of the n sensors' ends lie at or below the candidate's lower
+    end, and at or below its upper end (clipped to [-pi/2, pi/2]). This is the search that
+    :func:`gains_from_intervals` makes for each sensor moved; given these (``ranks=``), it
+    only takes the moved sensor's own two ends off, so callers that move every sensor over
+    the same candidates search once.
+    """
+    shifted, shift = _shifted_ends(lo, hi)
+    return tuple(_ranks(shifted, shift, np.ascontiguousarray(np.clip(c.T, -HALF_PI, HALF_PI)))
+                 for c in (cand_lo, cand_hi))
+
+
 def _measure_with_one_more(lo: np.ndarray, hi: np.ndarray, k: int, a: np.ndarray,
-                           b: np.ndarray) -> np.ndarray:
+                           b: np.ndarray, ranks: tuple | None = None) -> np.ndarray:
     """Return, per (candidate, node), the >= k measure once interval [a, b] joins ``lo, hi``.
 
     ``lo, hi`` (nodes, n) are fixed; ``a, b`` (candidates, nodes). Adding one interval
     raises the count by one on [a, b], so the new measure is the old one plus the measure of
     [a, b] where exactly k - 1 of the others overlap: a difference of one cumulative
     function, piecewise linear between the sorted ends of the others, evaluated at b and a.
+    ``ranks``, if given, are where a and b (clipped) fall among the ends of ``lo, hi``, as
+    :func:`_ranks` finds them (the search is most of the work).
     """
     m = lo.shape[0]
     valid = hi > lo
@@ -574,21 +625,22 @@ def _measure_with_one_more(lo: np.ndarray, hi: np.ndarray, k: int, a: np.ndarray
     base = np.sum(seg * (count >= k), axis=1)
     ind = (count == k - 1).astype(float)
     cum = np.concatenate([np.zeros((m, 1)), np.cumsum(seg * ind, axis=1)], axis=1)
+    # Row-major queries (candidates are often given transposed): every pass below is faster.
+    a = np.ascontiguousarray(np.clip(a, -HALF_PI, HALF_PI))
+    b = np.ascontiguousarray(np.clip(b, -HALF_PI, HALF_PI))
+    if ranks is None:
+        shift = 4.0 * np.arange(m)
+        shifted = ends[:, 1:-1] + shift[:, None]
+        ranks = _ranks(shifted, shift, a), _ranks(shifted, shift, b)
+    # Flat indices into the (m, n + 2) tables: far cheaper than broadcast row indices.
+    row = (ends.shape[1] * np.arange(m))[None, :]
+    ends_f, cum_f = ends.ravel(), cum.ravel()
+    ind_f = np.concatenate([ind, np.zeros((m, 1))], axis=1).ravel()  # rows as wide as ends
 
-    # Rows are sorted within [-pi/2, pi/2]; shifted by 4 per row they are sorted as one
-    # array, so one searchsorted ranks every query in its own row.
-    inner = ends[:, 1:-1]
-    width = inner.shape[1]
-    shift = 4.0 * np.arange(m)
-    flat = (inner + shift[:, None]).ravel()
-
-    def f(x: np.ndarray) -> np.ndarray:
-        rows = np.broadcast_to(np.arange(m)[None, :], x.shape)
-        j = np.searchsorted(flat, x + shift[None, :], side='right') - rows * width
-        return cum[rows, j] + (x - ends[rows, j]) * ind[rows, j]
-    a = np.clip(a, -HALF_PI, HALF_PI)
-    b = np.clip(b, -HALF_PI, HALF_PI)
-    return base[None, :] + np.where(b > a, f(b) - f(a), 0.0)
+    def f(x: np.ndarray, j: np.ndarray) -> np.ndarray:
+        at = j + row
+        return cum_f.take(at) + (x - ends_f.take(at)) * ind_f.take(at)
+    return base[None, :] + np.where(b > a, f(b, ranks[1]) - f(a, ranks[0]), 0.0)
 
 
 def coverage_now(rule: PerimeterRule, lo: np.ndarray, hi: np.ndarray, k: int) -> float:
@@ -598,7 +650,7 @@ def coverage_now(rule: PerimeterRule, lo: np.ndarray, hi: np.ndarray, k: int) ->
 
 def gains_from_intervals(rule: PerimeterRule, lo: np.ndarray, hi: np.ndarray, k: int,
                          index: int, cand_lo: np.ndarray, cand_hi: np.ndarray, *,
-                         now: float | None = None) -> np.ndarray:
+                         now: float | None = None, ranks: tuple | None = None) -> np.ndarray:
     """Return the coverage gains of moving sensor ``index`` to each candidate, on ``rule``.
 
     ``lo, hi`` (nodes, n) are the current sensors' intervals, ``cand_lo, cand_hi``
@@ -606,7 +658,9 @@ def gains_from_intervals(rule: PerimeterRule, lo: np.ndarray, hi: np.ndarray, k:
     :func:`heading_intervals` on ``rule``: callers that move several sensors over the same
     candidates compute each set once. This is the plain rule, without the circles'
     crossings (see :func:`exact_gains` for the gains on the rule that has them). ``now``,
-    :func:`coverage_now` of ``lo, hi``, may be given by callers that keep it.
+    :func:`coverage_now` of ``lo, hi``, may be given by callers that keep it, and ``ranks``,
+    :func:`end_ranks` of ``lo, hi`` and the candidates, by callers that move several sensors
+    over the same candidates (the gains are the same to the bit).
     """
     n = lo.shape[1]
     if n < k or not cand_lo.shape[1]:
@@ -614,7 +668,20 @@ def gains_from_intervals(rule: PerimeterRule, lo: np.ndarray, hi: np.ndarray, k:
     if now is None:
         now = coverage_now(rule, lo, hi, k)
     others = [i for i in range(n) if i != index]
-    measure = _measure_with_one_more(lo[:, others], hi[:, others], k, cand_lo.T, cand_hi.T)
+    if ranks is not None:
+        # Take the moved sensor's own ends off the ranks among all: compared shifted, as
+        # the search compared them.
+        shift = 4.0 * np.arange(lo.shape[0])
+        own = hi[:, index] > lo[:, index]
+        own_lo = (np.where(own, lo[:, index], -HALF_PI) + shift)[None, :]
+        own_hi = (np.where(own, hi[:, index], -HALF_PI) + shift)[None, :]
+        mine = []
+        for c, r in zip((cand_lo, cand_hi), ranks):
+            x = np.ascontiguousarray(np.clip(c.T, -HALF_PI, HALF_PI)) + shift[None, :]
+            mine.append(r - (own_lo <= x) - (own_hi <= x))
+        ranks = tuple(mine)
+    measure = _measure_with_one_more(lo[:, others], hi[:, others], k, cand_lo.T, cand_hi.T,
+                                     ranks)
     return measure @ rule.weights / np.pi - now
 
 

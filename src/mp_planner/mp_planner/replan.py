@@ -18,6 +18,7 @@ from mp_msgs_py.hypothesis import TrackHypothesis  # noqa: F401 (the planner's i
 from mp_planner.channel import best_channel, Channel, channel_waypoints, smooth_waypoints, Weights
 from mp_planner.coverage import (
     coverage_now,
+    end_ranks,
     gains_from_intervals,
     heading_intervals,
     perimeter_rule,
@@ -57,6 +58,7 @@ class CellCache:
         self._entries: OrderedDict = OrderedDict()
         self.hits = self.misses = 0
         self._sensors: tuple = (None, None)
+        self._ranks: OrderedDict = OrderedDict()
 
     def sensors(self, key, make):
         """Return the sensors' intervals and coverage for ``key``, made by ``make()`` if new.
@@ -66,7 +68,20 @@ class CellCache:
         """
         if self._sensors[0] != key:
             self._sensors = (key, make())
+            self._ranks.clear()
         return self._sensors[1]
+
+    def ranks(self, key, make):
+        """Return the end ranks of cells ``key`` among the current sensors', made if new.
+
+        They hold for the sensors of the last :meth:`sensors` call (they go with it): the
+        pursuers planned on the same cells in one replan share them.
+        """
+        if key not in self._ranks:
+            self._ranks[key] = make()
+            if len(self._ranks) > self._size:
+                self._ranks.popitem(last=False)
+        return self._ranks[key]
 
     def get(self, key, make):
         """Return the entry for ``key``, made by ``make()`` when absent."""
@@ -112,12 +127,16 @@ def plan_detection(boundary: np.ndarray, free: BaseGeometry,
                 d = decompose(free, regions)
                 cents = np.array([c.centroid for c in d.cells]).reshape(-1, 2)
                 return d, heading_intervals(boundary, rule, cents, np.full(len(cents), r))
-            per_radius[r] = cache.get((r, tuple(tracks), panels_per_metre), cells)
-        d, (c_lo, c_hi) = per_radius[r]
+            key = (r, tuple(tracks), panels_per_metre)
+            per_radius[r] = key, cache.get(key, cells)
+        key, (d, (c_lo, c_hi)) = per_radius[r]
         start = d.locate(centres[i, 0], centres[i, 1], tolerance=0.5)
         if start is None:
             continue  # not in the free space (in collision): nothing to plan from
-        gains = gains_from_intervals(rule, lo, hi, k, i, c_lo, c_hi, now=now)
+        # The candidates' search among the sensors' interval ends, once for all the
+        # pursuers planned on these cells (the moved sensor's own ends are taken off).
+        ranks = cache.ranks(key, lambda c_lo=c_lo, c_hi=c_hi: end_ranks(lo, hi, c_lo, c_hi))
+        gains = gains_from_intervals(rule, lo, hi, k, i, c_lo, c_hi, now=now, ranks=ranks)
         gain = {c.index: float(g) for c, g in zip(d.cells, gains)}
         observe = {c.index: frozenset(tracks[j].track_id for j in c.label) for c in d.cells}
         channel = best_channel(d.graph, start, tuple(centres[i]), gain, observe, weights)
