@@ -13,7 +13,9 @@ each) and the first M random scenarios of the mission benchmark's ``default`` su
 faults' seed is the run's. Reported per point: targets captured of those that entered
 (Wilson 95 % interval, :mod:`mp_bringup.intervals`), targets confirmed, confirmed tracks
 that are no target (phantoms: the first confirmed estimate further than 0.5 m from every
-target then) or a second track of one target, collisions, and what the link did.
+target then, or from where a target ended up to 1 s before: late detections can confirm a
+track just after its target was caught) or a second track of one target, collisions, and
+what the link did.
 """
 
 import argparse
@@ -50,12 +52,20 @@ def scenarios(seeds: int, count: int) -> list[tuple[str, object]]:
     return out
 
 
+LATE = 1.0
+"""Seconds after a target ended (caught, left S) in which a confirmation still counts as its:
+late and reordered detections can confirm a track just after its target was caught."""
+
+
 def nearest_target(run, t: float, x: float, y: float) -> tuple[float, int]:
-    """Return the distance to the target nearest ``(x, y)`` at ``t``, and its id."""
+    """Return the distance to the target nearest ``(x, y)`` at ``t``, and its id.
+
+    A target that ended at most :data:`LATE` before ``t`` is taken where it ended.
+    """
     best = (math.inf, -1)
     for tid, rows in run.targets.items():
         k = int(np.argmin(abs(rows[:, 0] - t)))
-        if abs(rows[k, 0] - t) < 0.1:
+        if abs(rows[k, 0] - t) < 0.1 or (k == len(rows) - 1 and 0 <= t - rows[k, 0] <= LATE):
             best = min(best, (math.hypot(rows[k, 1] - x, rows[k, 2] - y), tid))
     return best
 
