@@ -33,10 +33,13 @@ The allowance per detection is in seconds, so it depends on the sensors' rate: a
 rate, scale it by 10 Hz / rate.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Sequence
 
-from mp_msgs_py.hypothesis import time_in_s
+import numpy as np
+
+# The inside test of time_in_s, whose answer (None or not) is all left_s asks of it.
+from mp_msgs_py.hypothesis import _ON_EDGE
 from mp_tracker.track import Track
 
 
@@ -60,6 +63,13 @@ class Deleter:
     """s; added to the allowance per detection in the track's counted events."""
     support_max: float
     """s; the most any track may go without support."""
+    _edges: tuple = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        # Each edge of S as (a_x, a_y, d_x, d_y), d = b - a: time_in_s's cross products.
+        a = np.asarray(self.boundary, dtype=float).reshape(-1, 2)
+        d = np.roll(a, -1, axis=0) - a
+        object.__setattr__(self, '_edges', tuple(zip(*a.T.tolist(), *d.T.tolist())))
 
     def allowance(self, track: Track) -> float:
         """Return how long (s) a partial or confirmed track may go without support."""
@@ -82,9 +92,14 @@ class Deleter:
 
     def left_s(self, track: Track, now: float) -> bool:
         """Return whether the track's line has left S (``exit_margin`` ago and now)."""
+        # time_in_s(...) is not None exactly when the position is inside S: its own test on
+        # the estimate's position (pc + v (t - t_c), the same float operations).
+        pc, v, tc, _, _ = track.fit()
+        (px, py), (vx, vy) = pc.tolist(), v.tolist()
         for t in (now - self.exit_margin, now):
-            est = track.estimate(t)
-            if time_in_s(self.boundary, est.x, est.y, est.vx, est.vy) is not None:
+            x, y = px + vx * (t - tc), py + vy * (t - tc)
+            if all(dx * (y - ay) - dy * (x - ax) >= -_ON_EDGE
+                   for ax, ay, dx, dy in self._edges):
                 return False
         return True
 

@@ -16,9 +16,12 @@ The cost is ``d^2 + ln det S`` (S = s I, so ``ln det S = 2 ln s``): the negative
 likelihood up to a constant, so a tight track beats a loose one at the same distance.
 """
 
-from dataclasses import dataclass
+from bisect import bisect_left
+from dataclasses import dataclass, field
+from functools import partial
 import math
 from typing import Sequence
+import weakref
 
 from mp_msgs_py.domain import Detection
 from mp_tracker.track import Track
@@ -39,6 +42,27 @@ class Hypothesis:
     """``d2 + ln det S``: what the associator minimises."""
 
 
+class _Stamps:
+    """A track's detection times in its order, and whether that order is by time."""
+
+    def __init__(self, track: Track, forget):
+        self.ref = weakref.ref(track, forget)
+        self.detections = track.detections
+        self.stamps: list[float] = []
+        self.ordered = True
+
+    def update(self) -> None:
+        new = [d.stamp for d in self.detections[len(self.stamps):]]
+        if self.ordered and new:
+            last = self.stamps[-1] if self.stamps else new[0]
+            self.ordered = all(a <= b for a, b in zip([last, *new], new))
+        self.stamps += new
+
+
+def _forget(table: dict, key: int, _ref: weakref.ref) -> None:
+    table.pop(key, None)
+
+
 @dataclass(frozen=True)
 class Hypothesiser:
     """Scores detections against one track within the fit and reach gates."""
@@ -49,12 +73,13 @@ class Hypothesiser:
     """Speed limit of targets (m/s)."""
     sigma: float
     """Measurement noise (m): the least a detection's variance can be."""
+    _stamps: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def hypothesise(self, track: Track, detections: Sequence[Detection],
                     t: float) -> list[Hypothesis]:
         """Return the hypotheses of ``track`` on the detections of instant ``t``."""
         mean, var = track.predict(t)
-        nearest = min(track.detections, key=lambda d: abs(d.stamp - t))
+        nearest = self.nearest(track, t)
         reach = self.reach(nearest.stamp, t)
         out = []
         for i, d in enumerate(detections):
@@ -63,6 +88,28 @@ class Hypothesiser:
                                                    d.y - nearest.y) <= reach:
                 out.append(Hypothesis(track, i, d2, d2 + 2.0 * math.log(s)))
         return out
+
+    def nearest(self, track: Track, t: float) -> Detection:
+        """Return the track's detection nearest in time to ``t`` (the first of equals)."""
+        key = id(track)
+        kept = self._stamps.get(key)
+        if kept is None or kept.ref() is not track or kept.detections is not track.detections \
+                or len(track.detections) < len(kept.stamps):
+            # Forgotten with the track (its id is free again only once the track is gone).
+            kept = _Stamps(track, partial(_forget, self._stamps, key))
+            self._stamps[key] = kept
+        kept.update()
+        stamps = kept.stamps
+        if not kept.ordered or not stamps or t != t:
+            return min(track.detections, key=lambda d: abs(d.stamp - t))
+        # In time order |stamp - t| falls to the last stamp before t and grows from the
+        # first at or after it (rounding is monotonic): the first nearest is one of them.
+        i = bisect_left(stamps, t)
+        if i == len(stamps) or (i > 0 and abs(stamps[i - 1] - t) <= abs(stamps[i] - t)):
+            i -= 1
+            while i > 0 and abs(stamps[i - 1] - t) == abs(stamps[i] - t):
+                i -= 1
+        return track.detections[i]
 
     def distance(self, mean: Sequence[float], var: float,
                  det: Detection) -> tuple[float, float]:

@@ -109,13 +109,21 @@ class Tracker:
         self.confirmed_at: dict[int, float] = {}
         self._seen: set = set()
         self._seen_pruned = -math.inf
+        self._status: dict[int, tuple[Track, int, str]] = {}
 
     def status(self, track: Track) -> str:
         """Return a track's status."""
+        # A status depends only on the detections, which a track only gains: a live track's
+        # is kept until its count changes (it is asked for every track at every instant).
+        n = len(track.detections)
+        kept = self._status.get(track.track_id)
+        if kept is not None and kept[0] is track and kept[1] == n:
+            return kept[2]
         l = track.event_count()  # noqa: E741 (the paper's l)
-        if l >= self.config.k_confirm:
-            return CONFIRMED
-        return PARTIAL if l > 0 else TENTATIVE
+        out = CONFIRMED if l >= self.config.k_confirm else PARTIAL if l > 0 else TENTATIVE
+        if self.tracks.get(track.track_id) is track:
+            self._status[track.track_id] = (track, n, out)
+        return out
 
     def process(self, detections: Iterable[Detection]) -> None:
         """Associate detections (grouped by sampling instant and sensor, oldest first)."""
@@ -148,6 +156,7 @@ class Tracker:
         out = self.deleter.delete_tracks(list(self.tracks.values()), now)
         for track in out:
             del self.tracks[track.track_id]
+            self._status.pop(track.track_id, None)
         self.deleted += out
         # A run of hours must not grow with its length: a detection is remembered only as
         # long as a repeat of it could arrive.

@@ -1,0 +1,100 @@
+"""The tracker's fast paths (issue 15) against the plain computations they replace."""
+
+import gc
+
+from hypothesis import given, settings, strategies as st
+import numpy as np
+
+from mp_msgs_py.domain import Detection
+from mp_msgs_py.hypothesis import time_in_s
+from mp_msgs_py.scenario import load_scenario
+from mp_sim.world import World
+from mp_tracker.deleter import Deleter
+from mp_tracker.hypothesiser import Hypothesiser
+from mp_tracker.track import Track, TrackModel
+from mp_tracker.tracker import CONFIRMED, PARTIAL, TENTATIVE, Tracker, TrackerConfig
+
+SIGMA = 0.05
+COV = (SIGMA ** 2, 0.0, 0.0, SIGMA ** 2)
+MODEL = TrackModel(SIGMA, 0.3, 1.0, 5)
+SQUARE = ((0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0))
+TILTED = ((1.0, 0.0), (9.0, 1.5), (10.0, 9.0), (0.5, 10.0))
+
+# Times on a 0.05 s grid (ties and repeats likely), or anywhere.
+STAMPS = st.one_of(st.integers(0, 60).map(lambda k: round(k * 0.05, 6)),
+                   st.floats(0.0, 3.0, allow_nan=False))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(st.lists(STAMPS, min_size=1, max_size=6), STAMPS), min_size=1,
+                max_size=8), st.booleans())
+def test_nearest_is_the_first_of_the_nearest(batches, ordered):
+    """Detections arrive in batches; after each, the query ``t``: the plain min's answer."""
+    h = Hypothesiser(13.8, 0.3, SIGMA)
+    track = Track(0, MODEL)
+    for stamps, t in batches:
+        for k, s in enumerate(sorted(stamps) if ordered else stamps):
+            track.add(Detection(s, k % 3, float(k), 0.0, COV))
+        want = min(track.detections, key=lambda d: abs(d.stamp - t))
+        assert h.nearest(track, t) is want
+
+
+def test_nearest_forgets_a_track_once_it_is_gone():
+    h = Hypothesiser(13.8, 0.3, SIGMA)
+    for i in range(50):
+        track = Track(i, MODEL)
+        track.add(Detection(0.1 * i, 0, 1.0, 1.0, COV))
+        assert h.nearest(track, 0.0) is track.detections[0]
+        del track
+    gc.collect()
+    assert len(h._stamps) <= 1
+
+
+def _plain_left_s(deleter, track, now):
+    for t in (now - deleter.exit_margin, now):
+        est = track.estimate(t)
+        if time_in_s(deleter.boundary, est.x, est.y, est.vx, est.vy) is not None:
+            return False
+    return True
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from([SQUARE, TILTED]), st.floats(-1.0, 11.0), st.floats(-1.0, 11.0),
+       st.floats(-0.4, 0.4), st.floats(-0.4, 0.4), st.floats(0.0, 40.0),
+       st.sampled_from([0.0, 1.0, 2.5]))
+def test_left_s_is_time_in_s_at_both_instants(boundary, x, y, vx, vy, now, margin):
+    deleter = Deleter(boundary, 5, 1.0, 2.0, margin, 10.0, 1.0, 120.0)
+    track = Track(0, MODEL)
+    for k in range(6):
+        t = 0.1 * k
+        track.add(Detection(t, 0, x + vx * t, y + vy * t, COV))
+    assert deleter.left_s(track, now) == _plain_left_s(deleter, track, now)
+    # On an edge's line exactly (the inside test's tolerance decides).
+    edge = Track(1, MODEL)
+    (ax, ay), (bx, by) = boundary[0], boundary[1]
+    for k in range(6):
+        edge.add(Detection(0.1 * k, 0, ax + (bx - ax) * 0.1 * k, ay + (by - ay) * 0.1 * k, COV))
+    assert deleter.left_s(edge, now) == _plain_left_s(deleter, edge, now)
+
+
+def test_kept_statuses_are_the_computed_ones():
+    """A run's tracks: every status the tracker gives is the one computed from scratch."""
+    sc = load_scenario('paper')
+    world = World(sc)
+    tracker = Tracker(TrackerConfig.for_scenario(sc), sc.boundary)
+    seen = set()
+    while not world.finished:
+        ev = world.step([0.4] * len(sc.pursuers), [0.25] * len(sc.pursuers))
+        tracker.process(d.detection for d in ev.detections)
+        if ev.sampled:
+            tracker.prune(ev.t)
+        for track in tracker.tracks.values():
+            got = tracker.status(track)
+            l = track.event_count()  # noqa: E741
+            want = CONFIRMED if l >= tracker.config.k_confirm else \
+                PARTIAL if l > 0 else TENTATIVE
+            assert got == want
+            seen.add(got)
+    assert seen == {TENTATIVE, PARTIAL, CONFIRMED}
+    assert set(tracker._status) <= set(tracker.tracks)
+    assert np.isfinite(list(tracker.confirmed_at.values())).all()
