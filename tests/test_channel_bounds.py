@@ -15,7 +15,7 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from mp_planner.channel import _bounds, _distance, best_channel, Channel, Weights
+from mp_planner.channel import _bounds, _distance, best_channel, cell_graph, Channel, Weights
 
 
 def reference_labels(cells, nbrs, mask, g, ones, w1, w2, w3):
@@ -146,10 +146,18 @@ def test_bounds_are_the_dijkstra_labels_to_the_bit(case):
     assert got == expected
 
 
-@given(graphs())
+@given(graphs(), st.booleans())
 @settings(max_examples=300, deadline=None)
-def test_channel_is_the_one_the_dijkstra_search_found(case):
-    got = best_channel(*case)
+def test_channel_is_the_one_the_dijkstra_search_found(case, prepare):
+    graph, start, start_xy, gain, observe, weights = case
+    # A prepared graph is searched from other starts first: its kept components must hold.
+    prepared = cell_graph(graph) if prepare else None
+    if prepare:
+        for other in list(graph.nodes)[:3]:
+            got = best_channel(graph, other, start_xy, gain, observe, weights, prepared)
+            expected = reference_channel(graph, other, start_xy, gain, observe, weights)
+            assert got == expected
+    got = best_channel(*case, prepared)
     expected = reference_channel(*case)
     assert (got.cells, got.credited, got.length, got.reward) == (
         expected.cells, expected.credited, expected.length, expected.reward)

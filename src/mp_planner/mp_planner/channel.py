@@ -77,87 +77,152 @@ def channel_reward(graph: nx.Graph, cells: Sequence[int], start_xy: Sequence[flo
     return total
 
 
-def _bounds(cells: list, nbrs: Mapping[int, list], mask: Mapping[int, int],
-            g: Mapping[int, float], ones: list[int], w1: float, w2: float,
-            w3: float) -> list[list[float]]:
-    """Return, per cell of ``cells``, the label of every credited set m (a list indexed by m).
+class CellGraph:
+    """A cell graph as :func:`best_channel` reads it: plain dicts, lists and arrays.
 
-    The label of (c, m) is minus the bound: the minimum over walks from (c, m) to a state
-    (t, M) of ``-(w1 |M| + w2 g[t]) + w3 dist``, entering a cell adding its tracks. It is
-    the least solution of ``label(c, m) = min(terminal, label(n, m | mask[n]) + w3 d)``,
-    found by Bellman-Ford rounds over all states at once (numpy), each round relaxing only
-    the arcs out of cells whose labels changed in the previous one. Every value is a sum
-    along one walk, added in the same order as a Dijkstra search would (from the walk's end,
-    ``label + w3 d``): the least solution is unique, so the labels are those of that search
-    to the last bit, for every state, even those no walk reaches (which never propagate).
+    Made once per graph by :func:`cell_graph` (the graph must not change afterwards): the
+    planner searches the same graph for every pursuer and replan, and reading networkx's
+    views each time costs more than the search on small graphs.
     """
-    n, layers = len(cells), len(ones)
-    at = {c: i for i, c in enumerate(cells)}
-    gains = np.array([g[c] for c in cells], dtype=float)
+
+    def __init__(self, graph: nx.Graph):
+        self.centroid = {c: graph.nodes[c]['centroid'] for c in graph.nodes}
+        xy = self.centroid
+        # (neighbour, centroid distance) in the graph's order: the search's tie-break.
+        self.arcs: dict[int, list[tuple[int, float]]] = {
+            c: [(n, data['distance'] if 'distance' in data else _distance(xy[c], xy[n]))
+                for n, data in graph.adj[c].items()] for c in graph.nodes}
+        self._components: dict[int, _Component] = {}
+
+    def component(self, start: int) -> '_Component':
+        """Return the connected component of ``start`` (made on first use)."""
+        if start not in self._components:
+            seen, todo = {start}, [start]
+            while todo:
+                for n, _ in self.arcs[todo.pop()]:
+                    if n not in seen:
+                        seen.add(n)
+                        todo.append(n)
+            comp = _Component(self, sorted(seen))
+            for c in comp.cells:
+                self._components[c] = comp
+        return self._components[start]
+
+
+class _Component:
+    """A component's cells and its arcs as arrays, grouped by the cell they enter."""
+
+    def __init__(self, graph: CellGraph, cells: list[int]):
+        self.cells = cells
+        self.at = {c: i for i, c in enumerate(cells)}
+        src, dst, dist = [], [], []
+        for c2 in cells:
+            for c, d in graph.arcs[c2]:
+                src.append(self.at[c2])
+                dst.append(self.at[c])
+                dist.append(d)
+        order = np.argsort(np.array(dst, dtype=np.intp), kind='stable')
+        self.src = np.array(src, dtype=np.intp)[order]
+        self.dst = np.array(dst, dtype=np.intp)[order]
+        self.dist = np.array(dist, dtype=float)[order]
+
+
+def cell_graph(graph: nx.Graph) -> CellGraph:
+    """Return ``graph`` prepared for :func:`best_channel` (to keep while it does not change)."""
+    return CellGraph(graph)
+
+
+def _labels(src: np.ndarray, dst: np.ndarray, step: np.ndarray, cell_mask: np.ndarray,
+            gains: np.ndarray, ones: list[int], w1: float, w2: float) -> np.ndarray:
+    """Return the label (cells, credited sets) of every state: minus its bound.
+
+    ``src, dst, step`` are the arcs of the reversed product graph's cells (grouped by
+    ``dst``) and their costs ``w3 d``. The label of (c, m) is the minimum over walks from
+    (c, m) to a state (t, M) of ``-(w1 |M| + w2 g[t]) + w3 dist``, entering a cell adding its
+    tracks: the least solution of ``label(c, m) = min(terminal, label(n, m | mask[n]) + w3
+    d)``, found by Bellman-Ford rounds over all states at once, each round relaxing only the
+    arcs out of cells whose labels changed in the previous one. Every value is a sum along
+    one walk, added in the order a Dijkstra search adds it (from the walk's end, ``label +
+    w3 d``), and the least solution is unique: these are that search's labels to the bit,
+    for every state (those no walk enters too: they are relaxed, never propagated).
+    """
     label = -(w1 * np.array(ones, dtype=float)[None, :] + w2 * gains[:, None])
-    src, dst, step = [], [], []
-    for c2 in cells:
-        i2 = at[c2]
-        for c, d in nbrs[c2]:
-            src.append(i2)
-            dst.append(at[c])
-            step.append(w3 * d)
-    if not src:
-        return label.tolist()
-    dst_a = np.array(dst)
-    order = np.argsort(dst_a, kind='stable')  # grouped by the cell relaxed: one reduceat
-    src_a, dst_a, step_a = np.array(src)[order], dst_a[order], np.array(step)[order]
-    cell_mask = np.array([mask[c] for c in cells], dtype=np.int64)
+    if not len(src):
+        return label
     # The state an arc into (src, m | mask[src]) comes from, for every m: the only valid one.
-    read = np.arange(layers)[None, :] | cell_mask[src_a][:, None]
-    changed = np.ones(n, bool)
+    read = np.arange(len(ones))[None, :] | cell_mask[src][:, None]
+    changed = np.ones(len(gains), bool)
     while True:
-        arcs = np.flatnonzero(changed[src_a])
+        arcs = np.flatnonzero(changed[src])
         if not len(arcs):
-            break
-        cost = label[src_a[arcs][:, None], read[arcs]] + step_a[arcs][:, None]
-        into = dst_a[arcs]
+            return label
+        cost = label[src[arcs][:, None], read[arcs]] + step[arcs][:, None]
+        into = dst[arcs]
         first = np.flatnonzero(np.concatenate([[True], into[1:] != into[:-1]]))
         best = np.minimum.reduceat(cost, first, axis=0)
         targets = into[first]
         lower = best < label[targets]
-        changed = np.zeros(n, bool)
+        changed = np.zeros(len(gains), bool)
         changed[targets[lower.any(axis=1)]] = True
         label[targets] = np.where(lower, best, label[targets])
-    return label.tolist()
+
+
+def _bounds(cells: list, nbrs: Mapping[int, list], mask: Mapping[int, int],
+            g: Mapping[int, float], ones: list[int], w1: float, w2: float,
+            w3: float) -> list[list[float]]:
+    """Return, per cell of ``cells``, :func:`_labels` of every credited set (indexed by m).
+
+    ``nbrs[c]`` are c's ``(neighbour, arc length)``, ``mask[c]`` its tracks' bits.
+    """
+    at = {c: i for i, c in enumerate(cells)}
+    src = [at[c2] for c2 in cells for _ in nbrs[c2]]
+    dst = [at[c] for c2 in cells for c, _ in nbrs[c2]]
+    step = [w3 * d for c2 in cells for _, d in nbrs[c2]]
+    order = np.argsort(np.array(dst, dtype=np.intp), kind='stable')
+    return _labels(np.array(src, dtype=np.intp)[order], np.array(dst, dtype=np.intp)[order],
+                   np.array(step, dtype=float)[order],
+                   np.array([mask[c] for c in cells], dtype=np.int64),
+                   np.array([g[c] for c in cells], dtype=float), ones, w1, w2).tolist()
 
 
 def best_channel(graph: nx.Graph, start: int, start_xy: Sequence[float],
                  gain: Mapping[int, float], observe: Mapping[int, frozenset],
-                 weights: Weights) -> Channel:
-    """Return the simple path from ``start`` of maximum reward (see the module doc)."""
+                 weights: Weights, prepared: CellGraph | None = None) -> Channel:
+    """Return the simple path from ``start`` of maximum reward (see the module doc).
+
+    ``prepared`` is :func:`cell_graph` of ``graph``, for callers that search it often.
+    """
     if weights.w3 < 0.0:
         raise ValueError(f'w3 must be >= 0 (the bounds need arc costs >= 0), got {weights.w3}')
+    prepared = cell_graph(graph) if prepared is None else prepared
+    comp = prepared.component(start)
+    component = comp.cells
     tracks = sorted(set().union(*observe.values()) if observe else set())[:MAX_CREDITED_TRACKS]
     bit = {j: 1 << i for i, j in enumerate(tracks)}
-    component = list(nx.node_connected_component(graph, start))
-    mask = {c: sum(bit[j] for j in observe.get(c, ()) if j in bit) for c in component}
-    xy = {c: graph.nodes[c]['centroid'] for c in component}
+    mask = dict.fromkeys(component, 0)
+    for c, seen in observe.items():
+        if seen and c in mask:
+            mask[c] = sum(bit[j] for j in seen if j in bit)
+    xy = prepared.centroid
     xy_start = tuple(start_xy)
     w1, w2, w3 = weights.w1, weights.w2, weights.w3
     g = {c: (0.0 if c == start else gain[c]) for c in component}
 
-    # Plain lists of (neighbour, arc length): the searches below visit them many times.
-    # From the start cell an arc is measured from the pursuer, not the centroid.
-    nbrs: dict[int, list[tuple[int, float]]] = {}
-    for c in component:
-        out = []
-        for n, data in graph.adj[c].items():
-            if c == start or n == start:
-                d = _distance(xy_start, xy[n if c == start else c])
-            else:
-                d = data['distance'] if 'distance' in data else _distance(xy[c], xy[n])
-            out.append((n, d))
-        nbrs[c] = out
+    # From the start cell an arc is measured from the pursuer, not the centroid (the arcs
+    # into the start cell too, for the bounds; the search never enters it again).
+    arcs = prepared.arcs
+    from_start = [(n, _distance(xy_start, xy[n])) for n, _ in arcs[start]]
+    i_start = comp.at[start]
+    dist = comp.dist.copy()
+    for p in np.flatnonzero((comp.src == i_start) | (comp.dst == i_start)).tolist():
+        other = comp.dst[p] if comp.src[p] == i_start else comp.src[p]
+        dist[p] = _distance(xy_start, xy[component[other]])
 
     full = (1 << len(tracks)) - 1
     ones = [bin(m).count('1') for m in range(full + 1)]
-    rows = _bounds(component, nbrs, mask, g, ones, w1, w2, w3)
+    rows = _labels(comp.src, comp.dst, w3 * dist,
+                   np.array([mask[c] for c in component], dtype=np.int64),
+                   np.array([g[c] for c in component], dtype=float), ones, w1, w2).tolist()
     row = dict(zip(component, rows))
 
     def terminal(c: int, m: int) -> float:
@@ -171,7 +236,7 @@ def best_channel(graph: nx.Graph, start: int, start_xy: Sequence[float],
         if -neg_bound <= best.reward + 1e-12:
             break
         last = path[-1]
-        for n, d in nbrs[last]:
+        for n, d in (from_start if last == start else arcs[last]):
             if n in path:
                 continue
             m2 = m | mask[n]

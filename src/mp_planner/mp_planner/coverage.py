@@ -565,40 +565,54 @@ def _shifted_ends(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return ends + shift[:, None], shift
 
 
-def _ranks(shifted: np.ndarray, shift: np.ndarray, x: np.ndarray) -> np.ndarray:
+def _ranks(shifted: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Return, per query ``x`` (candidates, nodes), how many of its row's ends are <= it.
 
-    Rows are sorted within [-pi/2, pi/2]; shifted by 4 per row they are sorted as one
-    array, so one searchsorted ranks every query in its own row: the comparisons are of the
-    shifted values (``end + shift <= x + shift``, as rounded). With few ends a row, counting
-    them one end at a time (the same comparisons) is faster than that search.
+    Rows are sorted within [-pi/2, pi/2]; shifted by 4 per row (``shifted``, and ``x``
+    too) they are sorted as one array, so one searchsorted ranks every query in its own row:
+    the comparisons are of the shifted values (``end + shift <= x + shift``, as rounded).
+    With few ends a row, counting them one end at a time (the same comparisons) is faster
+    than that search.
     """
-    x = x + shift[None, :]
     width = shifted.shape[1]
     if width > 16:
         return np.searchsorted(shifted.ravel(), x, side='right') - \
-            width * np.arange(len(shift))[None, :]
+            width * np.arange(len(shifted))[None, :]
     count = np.zeros(x.shape, np.intp)
     for column in np.ascontiguousarray(shifted.T):
         count += column[None, :] <= x
     return count
 
 
+@dataclass(frozen=True, eq=False)
+class EndRanks:
+    """Candidates' interval ends and where they fall among all the sensors' (:func:`end_ranks`).
+
+    Each pair is (lower ends, upper ends), (candidates, nodes): the ends clipped to
+    [-pi/2, pi/2], the same shifted by 4 a row, and how many of the sensors' ends lie at or
+    below them.
+    """
+
+    ends: tuple[np.ndarray, np.ndarray]
+    shifted: tuple[np.ndarray, np.ndarray]
+    ranks: tuple[np.ndarray, np.ndarray]
+
+
 def end_ranks(lo: np.ndarray, hi: np.ndarray, cand_lo: np.ndarray,
-              cand_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+              cand_hi: np.ndarray) -> EndRanks:
     """Return where the candidates' interval ends fall among all the sensors' ends.
 
     ``lo, hi`` (nodes, n) are the sensors' intervals, ``cand_lo, cand_hi`` (nodes,
-    candidates) the candidates' (both from :func:`heading_intervals`); returned, per
-    (candidate, node), how many of the n sensors' ends lie at or below the candidate's lower
-    end, and at or below its upper end (clipped to [-pi/2, pi/2]). This is the search that
-    :func:`gains_from_intervals` makes for each sensor moved; given these (``ranks=``), it
-    only takes the moved sensor's own two ends off, so callers that move every sensor over
-    the same candidates search once.
+    candidates) the candidates' (both from :func:`heading_intervals`). This is the search
+    that :func:`gains_from_intervals` makes for each sensor moved; given it (``ranks=``),
+    it only takes the moved sensor's own two ends off, so callers that move every sensor
+    over the same candidates search once.
     """
     shifted, shift = _shifted_ends(lo, hi)
-    return tuple(_ranks(shifted, shift, np.ascontiguousarray(np.clip(c.T, -HALF_PI, HALF_PI)))
-                 for c in (cand_lo, cand_hi))
+    # Row-major queries (the candidates come transposed): every pass over them is faster.
+    ends = tuple(np.ascontiguousarray(np.clip(c.T, -HALF_PI, HALF_PI)) for c in (cand_lo, cand_hi))
+    moved = tuple(x + shift[None, :] for x in ends)
+    return EndRanks(ends, moved, tuple(_ranks(shifted, x) for x in moved))
 
 
 def _measure_with_one_more(lo: np.ndarray, hi: np.ndarray, k: int, a: np.ndarray,
@@ -609,8 +623,9 @@ def _measure_with_one_more(lo: np.ndarray, hi: np.ndarray, k: int, a: np.ndarray
     raises the count by one on [a, b], so the new measure is the old one plus the measure of
     [a, b] where exactly k - 1 of the others overlap: a difference of one cumulative
     function, piecewise linear between the sorted ends of the others, evaluated at b and a.
-    ``ranks``, if given, are where a and b (clipped) fall among the ends of ``lo, hi``, as
-    :func:`_ranks` finds them (the search is most of the work).
+    ``ranks``, if given, are where a and b fall among the ends of ``lo, hi``, as
+    :func:`_ranks` finds them (the search is most of the work); a and b are then clipped to
+    [-pi/2, pi/2] already.
     """
     m = lo.shape[0]
     valid = hi > lo
@@ -625,13 +640,13 @@ def _measure_with_one_more(lo: np.ndarray, hi: np.ndarray, k: int, a: np.ndarray
     base = np.sum(seg * (count >= k), axis=1)
     ind = (count == k - 1).astype(float)
     cum = np.concatenate([np.zeros((m, 1)), np.cumsum(seg * ind, axis=1)], axis=1)
-    # Row-major queries (candidates are often given transposed): every pass below is faster.
-    a = np.ascontiguousarray(np.clip(a, -HALF_PI, HALF_PI))
-    b = np.ascontiguousarray(np.clip(b, -HALF_PI, HALF_PI))
     if ranks is None:
-        shift = 4.0 * np.arange(m)
-        shifted = ends[:, 1:-1] + shift[:, None]
-        ranks = _ranks(shifted, shift, a), _ranks(shifted, shift, b)
+        # Row-major queries (candidates are often given transposed): every pass is faster.
+        a = np.ascontiguousarray(np.clip(a, -HALF_PI, HALF_PI))
+        b = np.ascontiguousarray(np.clip(b, -HALF_PI, HALF_PI))
+        shift = 4.0 * np.arange(m)[None, :]
+        shifted = ends[:, 1:-1] + shift.T
+        ranks = _ranks(shifted, a + shift), _ranks(shifted, b + shift)
     # Flat indices into the (m, n + 2) tables: far cheaper than broadcast row indices.
     row = (ends.shape[1] * np.arange(m))[None, :]
     ends_f, cum_f = ends.ravel(), cum.ravel()
@@ -650,7 +665,8 @@ def coverage_now(rule: PerimeterRule, lo: np.ndarray, hi: np.ndarray, k: int) ->
 
 def gains_from_intervals(rule: PerimeterRule, lo: np.ndarray, hi: np.ndarray, k: int,
                          index: int, cand_lo: np.ndarray, cand_hi: np.ndarray, *,
-                         now: float | None = None, ranks: tuple | None = None) -> np.ndarray:
+                         now: float | None = None,
+                         ranks: EndRanks | None = None) -> np.ndarray:
     """Return the coverage gains of moving sensor ``index`` to each candidate, on ``rule``.
 
     ``lo, hi`` (nodes, n) are the current sensors' intervals, ``cand_lo, cand_hi``
@@ -668,20 +684,20 @@ def gains_from_intervals(rule: PerimeterRule, lo: np.ndarray, hi: np.ndarray, k:
     if now is None:
         now = coverage_now(rule, lo, hi, k)
     others = [i for i in range(n) if i != index]
-    if ranks is not None:
+    if ranks is None:
+        measure = _measure_with_one_more(lo[:, others], hi[:, others], k, cand_lo.T,
+                                         cand_hi.T)
+    else:
         # Take the moved sensor's own ends off the ranks among all: compared shifted, as
         # the search compared them.
         shift = 4.0 * np.arange(lo.shape[0])
         own = hi[:, index] > lo[:, index]
         own_lo = (np.where(own, lo[:, index], -HALF_PI) + shift)[None, :]
         own_hi = (np.where(own, hi[:, index], -HALF_PI) + shift)[None, :]
-        mine = []
-        for c, r in zip((cand_lo, cand_hi), ranks):
-            x = np.ascontiguousarray(np.clip(c.T, -HALF_PI, HALF_PI)) + shift[None, :]
-            mine.append(r - (own_lo <= x) - (own_hi <= x))
-        ranks = tuple(mine)
-    measure = _measure_with_one_more(lo[:, others], hi[:, others], k, cand_lo.T, cand_hi.T,
-                                     ranks)
+        mine = tuple(r - (own_lo <= x) - (own_hi <= x) for r, x in zip(ranks.ranks,
+                                                                        ranks.shifted))
+        measure = _measure_with_one_more(lo[:, others], hi[:, others], k, *ranks.ends,
+                                         ranks=mine)
     return measure @ rule.weights / np.pi - now
 
 

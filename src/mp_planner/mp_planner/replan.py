@@ -3,8 +3,9 @@
 C-targets depend on each sensor's radius, so the cells are decomposed once per distinct
 radius and shared by the pursuers that have it; coverage gains are computed per pursuer for
 all cell centroids of its decomposition in one batched call. A :class:`CellCache` keeps
-the decompositions (and their cells' heading intervals) across calls: the coordinator plans
-its pursuers one at a time, and between replans the hypotheses often do not change.
+the decompositions (with their cells' heading intervals and the graph as the channel search
+reads it) across calls: the coordinator plans its pursuers one at a time, and between
+replans the hypotheses often do not change.
 """
 
 from collections import OrderedDict
@@ -15,7 +16,14 @@ import numpy as np
 from shapely.geometry.base import BaseGeometry
 
 from mp_msgs_py.hypothesis import TrackHypothesis  # noqa: F401 (the planner's input type)
-from mp_planner.channel import best_channel, Channel, channel_waypoints, smooth_waypoints, Weights
+from mp_planner.channel import (
+    best_channel,
+    cell_graph,
+    Channel,
+    channel_waypoints,
+    smooth_waypoints,
+    Weights,
+)
 from mp_planner.coverage import (
     coverage_now,
     end_ranks,
@@ -126,10 +134,11 @@ def plan_detection(boundary: np.ndarray, free: BaseGeometry,
                 regions = [hypothesis_c_target(t.points, t.half_width, r) for t in tracks]
                 d = decompose(free, regions)
                 cents = np.array([c.centroid for c in d.cells]).reshape(-1, 2)
-                return d, heading_intervals(boundary, rule, cents, np.full(len(cents), r))
+                return d, heading_intervals(boundary, rule, cents, np.full(len(cents), r)), \
+                    cell_graph(d.graph)
             key = (r, tuple(tracks), panels_per_metre)
             per_radius[r] = key, cache.get(key, cells)
-        key, (d, (c_lo, c_hi)) = per_radius[r]
+        key, (d, (c_lo, c_hi), prepared) = per_radius[r]
         start = d.locate(centres[i, 0], centres[i, 1], tolerance=0.5)
         if start is None:
             continue  # not in the free space (in collision): nothing to plan from
@@ -139,7 +148,8 @@ def plan_detection(boundary: np.ndarray, free: BaseGeometry,
         gains = gains_from_intervals(rule, lo, hi, k, i, c_lo, c_hi, now=now, ranks=ranks)
         gain = {c.index: float(g) for c, g in zip(d.cells, gains)}
         observe = {c.index: frozenset(tracks[j].track_id for j in c.label) for c in d.cells}
-        channel = best_channel(d.graph, start, tuple(centres[i]), gain, observe, weights)
+        channel = best_channel(d.graph, start, tuple(centres[i]), gain, observe, weights,
+                               prepared)
         waypoints = smooth_waypoints(d.free, centres[i], channel_waypoints(d.graph,
                                                                            channel.cells))
         plans.append(DetectionPlan(i, channel, tuple(waypoints), d))
