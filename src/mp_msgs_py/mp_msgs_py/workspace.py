@@ -88,19 +88,32 @@ def perimeter_points(boundary: Sequence[Sequence[float]],
     return a[i] + along[..., None] * d, np.arctan2(d[..., 0], -d[..., 1])
 
 
+_HALFPLANES: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+"""Each boundary's outward edge normals n and offsets n . a, by its shape and bytes."""
+
+
+def _halfplanes(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    key = (a.shape, a.tobytes())
+    kept = _HALFPLANES.get(key)
+    if kept is None:
+        if len(_HALFPLANES) > 64:  # a long run sees one or two boundaries: never grows
+            _HALFPLANES.clear()
+        edge = np.roll(a, -1, axis=0) - a
+        normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1)  # outward for CCW order
+        kept = _HALFPLANES[key] = (normal, np.einsum('ij,ij->i', normal, a))
+    return kept
+
+
 def exit_time(boundary: np.ndarray, x: float, y: float, vx: float, vy: float) -> float:
     """Return when a point leaving ``(x, y)`` at velocity ``(vx, vy)`` exits convex ``boundary``.
 
     ``boundary`` is an (n, 2) counter-clockwise convex polygon containing (x, y) (or on its
     edge). Each edge is a half-plane ``n . p <= c``; the exit is the first one crossed.
     """
-    a = np.asarray(boundary, dtype=float)
-    b = np.roll(a, -1, axis=0)
-    edge = b - a
-    normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1)  # outward for CCW order
+    normal, offset = _halfplanes(np.asarray(boundary, dtype=float))
     rate = normal @ np.array([vx, vy])
-    slack = np.einsum('ij,ij->i', normal, a) - normal @ np.array([x, y])
-    with np.errstate(divide='ignore', over='ignore'):
-        times = np.where(rate > 1e-15, np.maximum(slack, 0.0) / np.where(rate > 0, rate, 1.0),
-                         np.inf)
+    slack = offset - normal @ np.array([x, y])
+    # Only the edges the point moves towards: no other quotient is formed (nor warns).
+    times = np.divide(np.maximum(slack, 0.0), rate, out=np.full(len(rate), np.inf),
+                      where=rate > 1e-15)
     return float(times.min())
