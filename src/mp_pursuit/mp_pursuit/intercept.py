@@ -80,26 +80,57 @@ def path_length(x: float, y: float, theta: float, r: float, turn: int, px: np.nd
     return length, np.where(d >= r, psi, np.nan)
 
 
+_TURNS = np.array([[1.0], [-1.0]])
+"""Both turns as a column: row 0 left, row 1 right."""
+
+
+def _both_lengths(x: float, y: float, theta: float, r: float, px: np.ndarray,
+                  py: np.ndarray) -> np.ndarray:
+    """Return L (2, n) of :func:`path_length` to each point, left turn then right.
+
+    The same elementwise operations as two calls of :func:`path_length` (rows of one array
+    instead of two: the same values), in half the numpy calls.
+    """
+    (lx, ly), (rx, ry) = turn_centre(x, y, theta, r, 1), turn_centre(x, y, theta, r, -1)
+    dx, dy = px - np.array([[lx], [rx]]), py - np.array([[ly], [ry]])
+    d = np.hypot(dx, dy)
+    straight = np.sqrt(np.maximum(d * d - r * r, 0.0))
+    beta = np.arctan2(dy, dx)
+    start = np.array([[theta - 0.5 * math.pi], [theta + 0.5 * math.pi]])
+    # Where d >= r, r / max(d, r) is path_length's clipped r / d (at most 1 already); the
+    # other points' L is inf whatever their angle, and no division by zero is formed.
+    touch = beta - _TURNS * np.arccos(r / np.maximum(d, r))
+    psi = np.mod(_TURNS * (touch - start), TWO_PI)
+    psi = np.where(psi > TWO_PI - 1e-9, 0.0, psi)
+    return np.where(d >= r, r * psi + straight, np.inf)
+
+
 def _point_length(x: float, y: float, theta: float, r: float, turn: int, px: float,
                   py: float) -> tuple[float, float]:
     cx, cy = turn_centre(x, y, theta, r, turn)
+    return _length_from(cx, cy, theta - turn * 0.5 * math.pi, r, turn, px, py)
+
+
+def _length_from(cx: float, cy: float, start: float, r: float, turn: int, px: float,
+                 py: float) -> tuple[float, float]:
+    """Return :func:`_point_length` given the circle's centre and the pursuer's angle on it."""
     dx, dy = px - cx, py - cy
     d = np.hypot(dx, dy)
     if not d >= r:  # inside the circle (or not a number): no such path
         return math.inf, math.nan
-    straight = np.sqrt(np.maximum(d * d - r * r, 0.0))
+    # sqrt is correctly rounded and % is numpy's mod (fmod, then the divisor's sign): the
+    # same values; arctan2 and arccos stay numpy's (its SIMD ones need not be libm's).
+    straight = math.sqrt(max(d * d - r * r, 0.0))
     beta = np.arctan2(dy, dx)
-    start = theta - turn * 0.5 * math.pi
     # d >= r > 0: r / d is in (0, 1], the clip of the vectorised form changes nothing.
     touch = beta - turn * np.arccos(r / d)
-    psi = np.mod(turn * (touch - start), TWO_PI)
+    psi = (turn * (touch - start)) % TWO_PI
     if psi > TWO_PI - 1e-9:
         psi = 0.0
     return r * psi + straight, psi
 
 
-def _gradient(x, y, theta, r, turn, px, py) -> tuple[float, float]:
-    cx, cy = turn_centre(x, y, theta, r, turn)
+def _gradient(cx, cy, r, turn, px, py) -> tuple[float, float]:
     dx, dy = px - cx, py - cy
     d = math.hypot(dx, dy)
     s = math.sqrt(max(d * d - r * r, 0.0))
@@ -109,14 +140,17 @@ def _gradient(x, y, theta, r, turn, px, py) -> tuple[float, float]:
 
 def _first_root(x, y, theta, r, v, tx, ty, tvx, tvy, horizon, tol, scan_step):
     """Return ``(t, turn)``: the first t with min over both turns of g(t) <= 0."""
+    centres = {turn: turn_centre(x, y, theta, r, turn) for turn in (1, -1)}
+
     def g(t, turn):
-        length, _ = path_length(x, y, theta, r, turn, tx + tvx * t, ty + tvy * t)
+        (cx, cy), start = centres[turn], theta - turn * 0.5 * math.pi
+        length, _ = _length_from(cx, cy, start, r, turn, tx + tvx * t, ty + tvy * t)
         return length / v - t
 
     # Scan the better of the two turns: where one turn's psi wraps (delta crossing the line
     # straight ahead) the other's wraps the opposite way at the same length, so the minimum
     # is continuous there and decreases between the rare jumps (delta entering a circle).
-    times = np.append(np.arange(0.0, horizon, scan_step), horizon)
+    times = np.concatenate([np.arange(0.0, horizon, scan_step), [horizon]])
     # The circles lie within 2r of the pursuer, so the jumps (and short feasible windows, as
     # when the target runs over the pursuer) happen while the target is that close: sample
     # that stretch densely.
@@ -129,7 +163,7 @@ def _first_root(x, y, theta, r, v, tx, ty, tvx, tvy, horizon, tol, scan_step):
             lo, hi = max(0.0, t_close - half), min(horizon, t_close + half)
             if hi > lo:
                 fine = np.arange(lo, hi, r / (200.0 * speed))
-                times = np.union1d(times, fine)
+                times = _union(times, fine)
         # Where the target crosses the line straight ahead, L is just the distance along it:
         # a window that can be as short as the target likes, so sample its exact instant.
         hx, hy = math.cos(theta), math.sin(theta)
@@ -137,8 +171,8 @@ def _first_root(x, y, theta, r, v, tx, ty, tvx, tvy, horizon, tol, scan_step):
         if abs(rate) > 1e-15:
             t_cross = -(hx * (ty - y) - hy * (tx - x)) / rate
             if 0.0 < t_cross <= horizon:
-                times = np.union1d(times, [t_cross, min(horizon, t_cross + 1e-9)])
-    left, right = g(times, 1), g(times, -1)
+                times = _union(times, np.array([t_cross, min(horizon, t_cross + 1e-9)]))
+    left, right = _both_lengths(x, y, theta, r, tx + tvx * times, ty + tvy * times) / v - times
     hits = np.flatnonzero(np.minimum(left, right) <= 0.0)
     if not len(hits):
         return math.inf, 0
@@ -146,15 +180,26 @@ def _first_root(x, y, theta, r, v, tx, ty, tvx, tvy, horizon, tol, scan_step):
     if i == 0:
         return 0.0, 1 if left[0] <= right[0] else -1
     a, b = float(times[i - 1]), float(times[i])
-    roots = [(_refine(lambda t, s=turn: float(g(t, s)), x, y, theta, r, v, turn, tx, ty, tvx,
-                      tvy, a, b, tol), turn)
+    # The scan's g at a and b is the refinement's (one point's L is the vectorised L to the
+    # bit), so it is not computed again.
+    roots = [(_refine(lambda t, s=turn: float(g(t, s)), *centres[turn], r, v, turn, tx, ty,
+                      tvx, tvy, a, b, tol, float(values[i - 1]), float(values[i])), turn)
              for turn, values in ((1, left), (-1, right)) if values[i] <= 0.0]
     return min(roots)
 
 
-def _refine(g, x, y, theta, r, v, turn, tx, ty, tvx, tvy, a, b, tol) -> float:
-    """Return the root of g in [a, b] (g(a) > 0 >= g(b)): Newton, bisection as safeguard."""
-    ga, gb = g(a), g(b)
+def _union(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return np.union1d(a, b) of finite times (its sort and mask, without its checks)."""
+    out = np.concatenate([a, b])
+    out.sort()
+    keep = np.empty(len(out), dtype=bool)
+    keep[:1] = True
+    np.not_equal(out[1:], out[:-1], out=keep[1:])
+    return out[keep]
+
+
+def _refine(g, cx, cy, r, v, turn, tx, ty, tvx, tvy, a, b, tol, ga, gb) -> float:
+    """Return the root of g in [a, b] (g(a) = ga > 0 >= g(b) = gb): Newton, bisection."""
     t = b - (b - a) * (0.0 - gb) / (ga - gb) if ga != gb else 0.5 * (a + b)
     for _ in range(100):
         gt = g(t)
@@ -164,7 +209,7 @@ def _refine(g, x, y, theta, r, v, turn, tx, ty, tvx, tvy, a, b, tol) -> float:
             b = t
         if b - a < tol:
             break
-        gx, gy = _gradient(x, y, theta, r, turn, tx + tvx * t, ty + tvy * t)
+        gx, gy = _gradient(cx, cy, r, turn, tx + tvx * t, ty + tvy * t)
         slope = (gx * tvx + gy * tvy) / v - 1.0
         step = t - gt / slope if slope < 0.0 else math.nan
         t = step if a < step < b else 0.5 * (a + b)
