@@ -1,13 +1,17 @@
 """The tracker node, launch-free: fed by the simulator, read back from its topics."""
 
 from conftest import spin_until
+from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Int32MultiArray
 
 from mp_msgs_py import conversions as cv, names, qos
+from mp_msgs_py.domain import Detection
 from mp_sim.sim_node import SimNode
 from mp_tracker.tracker_node import TrackerNode
 
@@ -46,3 +50,45 @@ def test_tracker_node_confirms_and_estimates(ros_context):
         assert (track.x, track.y) == pytest.approx((x, y), abs=0.1)
     for n in (sim, tracker, probe):
         n.destroy_node()
+
+
+@pytest.mark.parametrize('settle', [0.005, 0.0])
+def test_free_running_tracker_updates_as_soon_as_detections_arrive(ros_context, settle):
+    # The clock stands still at t = 1 s (its tick there already served), so only an update
+    # on arrival can take the detection stamped 1 s; with arrival_settle 0 it waits for the
+    # timer's next tick, at t = 1.1 s.
+    tracker = TrackerNode(context=ros_context, parameter_overrides=[
+        Parameter('scenario', value='paper'), Parameter('use_sim_time', value=True),
+        Parameter('arrival_settle', value=settle)])
+    probe = Node('probe', context=ros_context)
+    clock = probe.create_publisher(Clock, names.CLOCK, qos.CLOCK)
+    detections = probe.create_publisher(PoseWithCovarianceStamped,
+                                        names.pursuer_topic(0, names.DETECTIONS),
+                                        qos.SENSOR_STREAM)
+    updates: list[dict] = []
+    probe.create_subscription(Int32MultiArray, names.TRACK_EVENTS,
+                              lambda m: updates.append(cv.events_from_msg(m)),
+                              qos.SENSOR_STREAM)
+    ex = SingleThreadedExecutor(context=ros_context)
+    for n in (tracker, probe):
+        ex.add_node(n)
+
+    def tick(t: float) -> None:
+        clock.publish(Clock(clock=cv.time_to_msg(t)))
+
+    assert spin_until(ex, lambda: detections.get_subscription_count() == 1 and
+                      clock.get_subscription_count() >= 1, timeout=10.0)
+    tick(1.0)
+    assert spin_until(ex, lambda: tracker.get_clock().now().nanoseconds == 10 ** 9, 10.0)
+    spin_until(ex, lambda: False, timeout=0.3)  # the timer's tick at 1 s, if any
+    before = len(updates)
+    # In sensor 0's disc (at 7.154, 4.253).
+    detections.publish(cv.detection_to_msg(Detection(1.0, 0, 7.654, 4.253,
+                                                     (1e-4, 0.0, 0.0, 1e-4))))
+    took = spin_until(ex, lambda: len(updates) > before, timeout=1.0)
+    assert took == (settle > 0.0)
+    if not took:
+        tick(1.1)
+        assert spin_until(ex, lambda: len(updates) > before, timeout=5.0)
+    tracker.destroy_node()
+    probe.destroy_node()

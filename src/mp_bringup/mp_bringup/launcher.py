@@ -182,8 +182,9 @@ def node_parameters(assignments: Sequence[str]) -> dict[str, dict[str, Any]]:
     """Return ``NODE.NAME=VALUE`` assignments as {node: {parameter: value}}, each checked.
 
     A value is read as YAML, as ``--ros-args -p`` reads it; then it must be a parameter of
-    that node's stage (:data:`mp_bringup.runner.STAGE_CONFIGS`) or of the sim's pacing
-    (:class:`mp_sim.sim_node.SimNodeConfig`), in its range. The values returned are the
+    that node's stage (:data:`mp_bringup.runner.STAGE_CONFIGS`) or of its node's transport
+    (:class:`mp_sim.sim_node.SimNodeConfig`, :class:`mp_tracker.tracker_node.TrackerNodeConfig`),
+    in its range. The values returned are the
     configs' own (``2`` for a float parameter becomes ``2.0``), so a node gets the type it
     declares.
 
@@ -193,6 +194,8 @@ def node_parameters(assignments: Sequence[str]) -> dict[str, dict[str, Any]]:
     """
     from mp_bringup.runner import STAGE_CONFIGS
     from mp_sim.sim_node import SimNodeConfig
+    from mp_tracker.tracker_node import TrackerNodeConfig
+    node_configs = {'sim': [SimNodeConfig], 'tracker': [TrackerNodeConfig]}
     raw: dict[str, dict[str, Any]] = {}
     for text in assignments:
         key, sep, value = text.partition('=')
@@ -208,7 +211,7 @@ def node_parameters(assignments: Sequence[str]) -> dict[str, dict[str, Any]]:
         if node not in STAGE_CONFIGS:
             raise ConfigError(f'{node}.*', f'no node {node!r} (nodes: '
                               f'{", ".join(STAGE_CONFIGS)})')
-        classes = [STAGE_CONFIGS[node]] + ([SimNodeConfig] if node == 'sim' else [])
+        classes = [STAGE_CONFIGS[node], *node_configs.get(node, [])]
         out[node] = {}
         for name, value in values.items():
             owner = next((c for c in classes if name in c.__dataclass_fields__), classes[0])

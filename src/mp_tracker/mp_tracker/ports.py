@@ -85,6 +85,12 @@ class TrackerPorts:
         self._per_instant[key] = seen + 1
         self._inputs.detections.append(det)
 
+    @property
+    def newest_pending(self) -> Optional[float]:
+        """The latest stamp of the detections taken since the last step (None: none)."""
+        dets = self._inputs.detections
+        return max(d.stamp for d in dets) if dets else None
+
     def step(self, t: float) -> Outbox:
         """Update the tracks if due at ``t``; return the tracks and counts to publish."""
         self._now = t

@@ -3,21 +3,29 @@
 The node is the tracker stage (:mod:`mp_tracker.stage`) bound to its topics
 (:mod:`mp_tracker.ports`: the track layout is described there), its parameters declared from
 :class:`~mp_tracker.stage.TrackerStageConfig`, and the lockstep gate: in lockstep it updates
-on the steps the sim finished (``sim/step_done``) and then says so (``tracker/step_done``);
-otherwise on a sim-time timer. The hypothesised rest of each line is drawn in
-``markers/tracks`` (a band per hypothesis, a label ``track_<id>: l/k``).
+on the steps the sim finished (``sim/step_done``) and then says so (``tracker/step_done``).
+Free-running, it updates ``arrival_settle`` wall seconds after detections arrive (the rest
+of their sampling instant's burst arrives meanwhile), not at the next tick of its
+``update_rate`` timer, which then only serves the instants that brought no detection (half
+a period late, so that it never takes an instant whose detections are still on their way):
+a detection's track is out within milliseconds instead of up to a period later. The
+hypothesised rest of each line is drawn in ``markers/tracks`` (a band per hypothesis, a
+label ``track_<id>: l/k``).
 """
 
+from dataclasses import dataclass
 import sys
 from typing import Optional
 
 from geometry_msgs.msg import Point
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from mp_msgs_py import conversions as cv, names, qos
+from mp_msgs_py.config import param, StageConfig
 from mp_msgs_py.hypothesis import hypothesis_band
 from mp_msgs_py.lockstep import counted_by, StepGate
 from mp_msgs_py.nodes import run
@@ -27,6 +35,17 @@ from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario
 from mp_tracker.ports import TrackerPorts
 from mp_tracker.stage import TrackerStageConfig
 from mp_tracker.tracker import CONFIRMED, PARTIAL
+
+
+@dataclass(frozen=True)
+class TrackerNodeConfig(StageConfig):
+    """When the free-running ``tracker`` node updates (its transport, not the tracker)."""
+
+    arrival_settle: float = param(
+        0.005, 'Free-running: wall seconds after detections arrive to update on them (the '
+        "rest of their sampling instant's burst arrives meanwhile); 0: only on the "
+        'update_rate timer, up to a period later. Unused in lockstep', unit='s', low=0.0,
+        high=1.0)
 
 
 class TrackerNode(Node):
@@ -48,18 +67,49 @@ class TrackerNode(Node):
             # Markers after the notice: the planner does not wait for them.
             self.gate = StepGate(self, names.SIM_STEP_DONE, names.TRACKER_STEP_DONE,
                                  self._on_step, self._draw)
+        self.cfg = declare_config(self, TrackerNodeConfig)
         self._drawing: Optional[float] = None
-        self._io = connect(self, self.ports, counted_by(self.gate))
+        self._period = 1.0 / config.update_rate
+        self._last_t = 0.0
+        self._settle = None
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        on_arrival = self.gate is None and self.cfg.arrival_settle > 0.0
+        self._io = connect(self, self.ports, counted_by(self.gate),
+                           on_taken=self._on_detection if on_arrival else None)
         self._marker_pub = self.create_publisher(MarkerArray, names.TRACK_MARKERS,
                                                  qos.SENSOR_STREAM)
         if self.gate is None:
-            self.create_timer(1.0 / config.update_rate, self._on_timer)
+            self.create_timer(self._period, self._on_timer)
         core = self.tracker.config
         self.get_logger().info(f'{len(sc.pursuers)} sensors, k = {core.k_confirm}, '
                                f'v_max {core.v_max:g} m/s, sigma {core.sigma:g} m')
 
     def _on_timer(self) -> None:
-        self._on_step(self.get_clock().now().nanoseconds * 1e-9)
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if self.cfg.arrival_settle <= 0.0:
+            self._free_step(now)
+        elif self._settle is None:
+            # Updating on arrival: the tick serves an instant half a period back, which
+            # brought no detection (else its update ran), rather than the instant now,
+            # whose detections may still be on their way (they come after /clock).
+            self._free_step(now - 0.5 * self._period)
+
+    def _on_detection(self, topic: str) -> None:
+        if self._settle is None:
+            self._settle = self.create_timer(self.cfg.arrival_settle, self._on_settled,
+                                             clock=self._steady)
+
+    def _on_settled(self) -> None:
+        self.destroy_timer(self._settle)
+        self._settle = None
+        newest = self.ports.newest_pending
+        now = self.get_clock().now().nanoseconds * 1e-9
+        self._free_step(now if newest is None else max(now, newest))
+
+    def _free_step(self, t: float) -> None:
+        # Never back in time: an arrival's update may run ahead of the clock.
+        self._last_t = max(t, self._last_t)
+        self._on_step(self._last_t)
 
     def _on_step(self, t: float) -> None:
         box = self.ports.step(t)
