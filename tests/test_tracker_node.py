@@ -52,7 +52,7 @@ def test_tracker_node_confirms_and_estimates(ros_context):
         n.destroy_node()
 
 
-@pytest.mark.parametrize('settle', [0.005, 0.0])
+@pytest.mark.parametrize('settle', [0.002, 0.0])
 def test_free_running_tracker_updates_as_soon_as_detections_arrive(ros_context, settle):
     # The clock stands still at t = 1 s (its tick there already served), so only an update
     # on arrival can take the detection stamped 1 s; with arrival_settle 0 it waits for the

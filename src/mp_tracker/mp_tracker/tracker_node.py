@@ -42,7 +42,7 @@ class TrackerNodeConfig(StageConfig):
     """When the free-running ``tracker`` node updates (its transport, not the tracker)."""
 
     arrival_settle: float = param(
-        0.005, 'Free-running: wall seconds after detections arrive to update on them (the '
+        0.002, 'Free-running: wall seconds after detections arrive to update on them (the '
         "rest of their sampling instant's burst arrives meanwhile); 0: only on the "
         'update_rate timer, up to a period later. Unused in lockstep', unit='s', low=0.0,
         high=1.0)
