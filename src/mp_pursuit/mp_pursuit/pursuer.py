@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import math
 from typing import Optional, Sequence
 
-from shapely.geometry import LineString, Point, Polygon
-from shapely.prepared import prep
+import shapely
+from shapely.geometry import Polygon
 
 from mp_msgs_py import names
 from mp_msgs_py.config import param, StageConfig
@@ -95,8 +95,11 @@ class Pursuer:
         """How long one command is applied (s): the model step of its predictions."""
         self._boundary = boundary
         self._free = free_space(boundary, obstacles, spec.platform_radius)
-        self._free_prep = prep(self._free)
-        self._workspace = prep(Polygon(boundary))
+        self._workspace = Polygon(boundary)
+        # Prepared once; asked through shapely's functions (the same GEOS predicates as
+        # the geometry classes' methods, without their overhead: several per command).
+        shapely.prepare(self._free)
+        shapely.prepare(self._workspace)
         self._detours: Optional[DetourPlanner] = None  # built on the first detour
         self.plan: list[tuple[float, float]] = []
         self._plan_stamp = -math.inf
@@ -163,7 +166,7 @@ class Pursuer:
             h = s.theta + w * dt * (k + 0.5) if heading is None else heading
             x, y = x + v * dt * math.cos(h), y + v * dt * math.sin(h)
             points.append((x, y))
-        if not self._free_prep.covers(LineString(points)):
+        if not self._stays_free(points):
             return False
         need = self.spec.platform_radius + SEPARATION
         for ox, oy, r in self.others.values():
@@ -171,6 +174,10 @@ class Pursuer:
             if gap < need + r and gap < math.hypot(s.x - ox, s.y - oy):
                 return False  # closer than allowed, and closing in
         return True
+
+    def _stays_free(self, points: Sequence[tuple[float, float]]) -> bool:
+        """Return whether the polyline through ``points`` stays in C_free."""
+        return bool(shapely.covers(self._free, shapely.linestrings(points)))
 
     def _avoid(self, s: UnicycleState, v: float, w: float) -> tuple[float, float]:
         """Steer to the clear heading nearest the goal's direction; rotate if none is clear.
@@ -202,13 +209,13 @@ class Pursuer:
         if self.config.law == 'pure_pursuit':
             return self._pure_pursuit(s, est)
         horizon = exit_time(self._boundary, x, y, track.vx, track.vy) if \
-            self._workspace.covers(Point(x, y)) else 0.0
+            shapely.covers(self._workspace, shapely.points(x, y)) else 0.0
         v, w, sol = intercept_command(s.x, s.y, s.theta, est, self.limits, horizon,
                                       self.config.handover)
         out = Command(v, w)
         if sol.status is Status.OK:
             path = path_points(s.x, s.y, s.theta, self.spec.v_max, self.spec.w_max, sol)
-            if not self._free_prep.covers(LineString(path)):
+            if not self._stays_free(path):
                 out.v, out.w, path = self._detour(s, (sol.x, sol.y))
             out.intercept = (sol.x, sol.y, path)
         elif sol.status is not Status.ALREADY_THERE:
@@ -224,7 +231,7 @@ class Pursuer:
         """
         if math.hypot(est.x - s.x, est.y - s.y) <= self.config.handover:
             return Command(*track_target(s.x, s.y, s.theta, est, self.limits))
-        if not self._free_prep.covers(LineString([(s.x, s.y), (est.x, est.y)])):
+        if not self._stays_free([(s.x, s.y), (est.x, est.y)]):
             v, w, path = self._detour(s, (est.x, est.y))
             return Command(v, w, intercept=(est.x, est.y, path))
         v, w = pure_pursuit(s.x, s.y, s.theta, est, self.limits)
