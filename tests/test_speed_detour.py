@@ -40,10 +40,28 @@ def _probes(free, rng) -> np.ndarray:
 def test_covers_is_geos_covers(name):
     planner, free = PLANNERS[name], FREE[name]
     ends = planner._xy
-    for p in _probes(free, np.random.default_rng(1)):
+    every = np.arange(len(ends))
+    decided = []
+    for k, p in enumerate(_probes(free, np.random.default_rng(1))):
         here = np.repeat([p], len(ends), axis=0)
-        lines = shapely.linestrings(np.stack([here, ends], axis=1))
-        assert np.array_equal(planner._covers(here, ends), shapely.covers(free, lines))
+        want = shapely.covers(free, shapely.linestrings(np.stack([here, ends], axis=1)))
+        assert np.array_equal(planner._covers(here, ends), want)
+        assert np.array_equal(planner._covers(here, ends, None, every), want)
+        leaves, stays = planner._boundary.decide(here, ends, None, every)
+        assert not (leaves & want).any() and not (stays & ~want).any()
+        if k < 30:  # the points anywhere (the others are on the boundary: GEOS's)
+            decided.append((leaves | stays).mean())
+    assert np.mean(decided) > 0.8  # the fast path decides most segments
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from(sorted(FREE)), st.floats(-0.5, 10.5), st.floats(-0.5, 10.5))
+def test_segments_to_every_vertex_are_judged_as_geos_does(name, x, y):
+    planner, free = PLANNERS[name], FREE[name]
+    ends = planner._xy
+    here = np.repeat([(x, y)], len(ends), axis=0)
+    want = shapely.covers(free, shapely.linestrings(np.stack([here, ends], axis=1)))
+    assert np.array_equal(planner._covers(here, ends, None, np.arange(len(ends))), want)
 
 
 @pytest.mark.parametrize('name', sorted(FREE))

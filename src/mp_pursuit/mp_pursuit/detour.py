@@ -10,9 +10,11 @@ not used (robots get no vertices of their own, so the route goes around them by 
 vertices, or there is none).
 
 GEOS's ``covers`` of a segment that ends on the boundary (every segment to a vertex) takes
-its slow path (a full relate), and most segments of a query cross an obstacle: those are
-told apart first by an exact-sign crossing test (:func:`proper_crossings`), so GEOS only
-judges the few segments that may stay in the free space. The answers are GEOS's own.
+its slow path (a full relate), a few microseconds a segment. A segment to a vertex is
+decided first by orientations whose sign is certain (:class:`_Boundary`): one that properly
+crosses an edge leaves the free space; one that meets no edge but at its vertex's two, and
+leaves the vertex into the free side of its corner, stays in it. GEOS judges only the
+others (touching, collinear, doubtful), so the answers are GEOS's own.
 """
 
 from typing import Optional, Sequence
@@ -37,24 +39,38 @@ class DetourPlanner:
         self._vertices = [tuple(c) for c in shapely.get_coordinates(free.boundary)]
         self._vertices = list(dict.fromkeys(self._vertices))
         xy = np.array(self._vertices, dtype=float).reshape(-1, 2)
+        self._boundary = None if self._rings is None else _Boundary(free, xy, self._rings[1])
         n = len(xy)
         i, j = np.triu_indices(n, k=1)
         # Every vertex pair at once (shapely's vectorised predicate on a prepared geometry).
-        seen = self._covers(xy[i], xy[j]) if n > 1 else np.zeros(0, dtype=bool)
+        seen = self._covers(xy[i], xy[j], i, j) if n > 1 else np.zeros(0, dtype=bool)
         self._edges = np.stack([i[seen], j[seen]], axis=1).astype(int).reshape(-1, 2)
         self._xy = xy
         self._ends = xy[self._edges[:, 0]], xy[self._edges[:, 1]]
         self._boxes = np.minimum(*self._ends), np.maximum(*self._ends)
         self._length = np.hypot(*(self._ends[1] - self._ends[0]).T)
 
-    def _covers(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Return, per segment a-b, whether it stays in the free space."""
+    def _covers(self, a: np.ndarray, b: np.ndarray, ia: Optional[np.ndarray] = None,
+                ib: Optional[np.ndarray] = None) -> np.ndarray:
+        """Return, per segment a-b, whether it stays in the free space.
+
+        ``ib`` (and ``ia``) are the graph vertices b (a) are, when they are.
+        """
         out = np.zeros(len(a), dtype=bool)
         if not len(a):
             return out
         # A segment crossing the boundary cannot stay inside: GEOS judges only the others.
-        ask = np.ones(len(a), dtype=bool) if self._rings is None else \
-            ~proper_crossings(a, b, *self._rings)
+        if self._boundary is not None and ib is not None:
+            ask = np.zeros(len(a), dtype=bool)
+            for s in range(0, len(a), 1024):  # (S, edges) arrays: a bounded size
+                cut = slice(s, s + 1024)
+                leaves, stays = self._boundary.decide(
+                    a[cut], b[cut], None if ia is None else ia[cut], ib[cut])
+                out[cut], ask[cut] = stays, ~(leaves | stays)
+        elif self._rings is not None:
+            ask = ~proper_crossings(a, b, *self._rings)
+        else:
+            ask = np.ones(len(a), dtype=bool)
         if ask.any():
             out[ask] = shapely.covers(self._geom,
                                       shapely.linestrings(np.stack([a[ask], b[ask]], axis=1)))
@@ -82,7 +98,8 @@ class DetourPlanner:
             ends = self._xy
             here = np.repeat([p], n, axis=0)
             seen = _clear(here, ends, own)
-            seen[seen] = self._covers(here[seen], ends[seen])
+            idx = np.flatnonzero(seen)
+            seen[idx] = self._covers(here[idx], ends[idx], None, idx)
             idx = np.flatnonzero(seen)
             rows.append(np.full(len(idx), node))
             cols.append(idx)
@@ -166,6 +183,88 @@ def proper_crossings(p: np.ndarray, q: np.ndarray, rings: Sequence[Ring],
             ((a_left & b_right) | (a_right & b_left))
         out[m] |= cross.any(axis=1)
     return out
+
+
+class _Boundary:
+    """The free space's boundary edges, and what a segment to one of its vertices does.
+
+    Orientations are certain beyond ``tol`` (:func:`_boundary_rings`); a doubt leaves the
+    segment to GEOS. A vertex occurring once on the boundary has a corner: the free side
+    between its edges (the free space on their left, each ring walked so), convex or
+    reflex; other vertices (where rings meet, straight or repeated points) have none.
+    """
+
+    def __init__(self, free: BaseGeometry, vertices: np.ndarray, tol: float):
+        self.tol = tol
+        walls = []
+        for part in getattr(free, 'geoms', [free]):
+            for k, ring in enumerate([part.exterior, *part.interiors]):
+                xy = shapely.get_coordinates(ring)[:-1]
+                # Walk each ring with the free space on its left: shells CCW, holes CW.
+                walls.append(xy if ring.is_ccw == (k == 0) else xy[::-1])
+        w = np.concatenate(walls).reshape(-1, 2)
+        nxt = np.concatenate([np.roll(np.arange(len(x)), -1) + off for x, off in
+                              zip(walls, np.cumsum([0] + [len(x) for x in walls])[:-1])])
+        prv = np.empty_like(nxt)
+        prv[nxt] = np.arange(len(nxt))
+        self.w, self.nxt = w, nxt  # edge e runs from w[e] to w[nxt[e]]
+        self.edge = w[nxt] - w
+        # Each graph vertex's side of every edge's line.
+        det = self.edge[None, :, 0] * (vertices[:, None, 1] - w[None, :, 1]) - \
+            self.edge[None, :, 1] * (vertices[:, None, 0] - w[None, :, 0])
+        self.left, self.right = det > tol, det < -tol
+        # Its corner: the edges leaving it (out) and reaching it (in), their directions.
+        where: dict[tuple[float, float], list[int]] = {}
+        for k, c in enumerate(map(tuple, w.tolist())):
+            where.setdefault(c, []).append(k)
+        at = np.array([where.get(tuple(v), [-1, -1])[0] if len(where.get(tuple(v), [])) == 1
+                       else -1 for v in vertices.tolist()], dtype=int).reshape(-1)
+        k = np.maximum(at, 0)
+        self.out, self.into = k, prv[k]
+        self.ahead = w[nxt[k]] - vertices  # along the edge leaving it
+        self.back = w[prv[k]] - vertices  # back along the edge reaching it
+        # (v - before) x (after - v): a left turn is a convex corner.
+        turn = self.back[:, 1] * self.ahead[:, 0] - self.back[:, 0] * self.ahead[:, 1]
+        self.convex = turn > tol
+        self.corner = (at >= 0) & (np.abs(turn) > tol)
+
+    def decide(self, a: np.ndarray, b: np.ndarray, ia: Optional[np.ndarray],
+               ib: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return whether each segment a-b surely leaves / surely stays in the free space.
+
+        b is the graph vertex ``ib`` (a is ``ia``'s, if given); neither: GEOS must tell.
+        """
+        tol, w = self.tol, self.w
+        ax, ay = a[:, 0:1], a[:, 1:2]
+        det = self.edge[:, 0] * (ay - w[:, 1]) - self.edge[:, 1] * (ax - w[:, 0])
+        a_left, a_right = det > tol, det < -tol
+        b_left, b_right = self.left[ib], self.right[ib]
+        dx, dy = b[:, 0:1] - ax, b[:, 1:2] - ay
+        det = dx * (w[:, 1] - ay) - dy * (w[:, 0] - ax)
+        s_left, s_right = det > tol, det < -tol  # each boundary vertex's side of a-b
+        e_left, e_right = s_left[:, self.nxt], s_right[:, self.nxt]  # (edge ends)
+        leaves = np.any(((a_left & b_right) | (a_right & b_left)) &
+                        ((s_left & e_right) | (s_right & e_left)), axis=1)
+        apart = (a_left & b_left) | (a_right & b_right) | (s_left & e_left) | \
+            (s_right & e_right)
+        rows = np.arange(len(a))
+        apart[rows, self.out[ib]] = apart[rows, self.into[ib]] = True
+        stays = self._inward(ib, a - b)
+        if ia is not None:
+            apart[rows, self.out[ia]] = apart[rows, self.into[ia]] = True
+            stays &= self._inward(ia, b - a)
+        return leaves, stays & ~leaves & np.all(apart, axis=1)
+
+    def _inward(self, v: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """Return whether direction d (S, 2) leaves vertex v into its corner's free side.
+
+        Strictly: along neither edge.
+        """
+        u, back, tol = self.ahead[v], self.back[v], self.tol
+        # Left of the edge ahead, and right of the edge back (its reverse).
+        after = u[:, 0] * d[:, 1] - u[:, 1] * d[:, 0] > tol
+        before = d[:, 0] * back[:, 1] - d[:, 1] * back[:, 0] > tol
+        return self.corner[v] & np.where(self.convex[v], after & before, after | before)
 
 
 def _relaxed(discs: np.ndarray, p: Sequence[float]) -> np.ndarray:
