@@ -14,6 +14,7 @@ from typing import Optional, TYPE_CHECKING
 
 from mp_msgs_py import names
 from mp_msgs_py.cadence import Cadence
+from mp_msgs_py.capture import caught_track
 from mp_msgs_py.domain import TrackEstimate, UnicycleState
 from mp_msgs_py.hypothesis import hypothesis_band
 from mp_msgs_py.scenario import Scenario
@@ -35,11 +36,6 @@ from mp_planner.stations import Station, Stations
 
 if TYPE_CHECKING:
     from mp_planner.stage import PlannerConfig
-
-
-CAPTURE_GATE = 1.0
-"""Distance (m) within which a capture by a pursuer that pursued nothing is matched to the
-confirmed track predicted there (a track's error is centimetres; targets are metres apart)."""
 
 
 @dataclass
@@ -114,17 +110,17 @@ class Coordinator:
 
         The pursuer's own track when it pursued one. A pursuer that catches a target it was
         not after (passing by) names no track: with ``at = (t, x, y)``, where and when the
-        capture happened, the confirmed track predicted nearest there (within
-        :data:`CAPTURE_GATE`) is taken as caught, and the pursuer chasing it is freed.
+        capture happened, the partial or confirmed track predicted nearest there
+        (:func:`mp_msgs_py.capture.caught_track`, the tracker's rule too) is taken as caught,
+        and the pursuer chasing it is freed.
         """
         track = self.assigned.pop(index, None)
         if track is None and at is not None:
             t, x, y = at
-            near = sorted((math.hypot(tr.at(t)[0] - x, tr.at(t)[1] - y), tid)
-                          for tid, tr in {**self.partial, **self.confirmed}.items()
-                          if tid not in self.captured)
-            if near and near[0][0] <= CAPTURE_GATE:
-                track = near[0][1]
+            track = caught_track({tid: tr.at(t) for tid, tr in
+                                  {**self.partial, **self.confirmed}.items()
+                                  if tid not in self.captured}, x, y)
+            if track is not None:
                 for i in [i for i, tid in self.assigned.items() if tid == track]:
                     del self.assigned[i]
         if track is not None:

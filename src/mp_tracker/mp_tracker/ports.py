@@ -1,4 +1,4 @@
-"""The tracker stage's topics: detections in; partial and confirmed tracks, events out.
+"""The tracker stage's topics: detections, captures in; partial and confirmed tracks, events out.
 
 Track layout (no single standard message holds a track): one nav_msgs/Odometry per track
 and update, ``child_frame_id`` ``track_<id>`` (see :mod:`mp_msgs_py.conversions`), partial
@@ -9,7 +9,9 @@ A detection is taken only if it can be used (:func:`mp_msgs_py.validation.detect
 finite, its covariance positive definite or absent), lies where some sensor could see it
 (the workspace's bounding box grown by the largest sensor radius and 5 sigma), is stamped
 within :data:`WINDOW` of the last step, and is one of the first ``max_detections`` of its
-sensor at its sampling instant; the others are dropped and counted (``refused``).
+sensor at its sampling instant; the others are dropped and counted (``refused``). A capture
+(``pursuer_<i>/captures``, as the planner takes it) ends its target's track; one taken
+before (a repeat) is refused.
 """
 
 import math
@@ -42,8 +44,12 @@ class TrackerPorts:
         self.stage = TrackerStage(scenario, config)
         self._sensor_of = {names.pursuer_topic(i, names.DETECTIONS): i
                            for i in range(len(scenario.pursuers))}
-        self.subscriptions = [Topic(t, PoseWithCovarianceStamped, qos.SENSOR_STREAM)
-                              for t in self._sensor_of]
+        self._captures = {names.pursuer_topic(i, names.CAPTURES): i
+                          for i in range(len(scenario.pursuers))}
+        self.subscriptions = [*(Topic(t, PoseWithCovarianceStamped, qos.SENSOR_STREAM)
+                                for t in self._sensor_of),
+                              *(Topic(t, Odometry, qos.EVENTS) for t in self._captures)]
+        self._caught: set[tuple[int, int]] = set()
         self.publications = [Topic(names.TRACKS_PARTIAL, Odometry, qos.SENSOR_STREAM),
                              Topic(names.TRACKS_CONFIRMED, Odometry, qos.SENSOR_STREAM),
                              Topic(names.TRACK_EVENTS, Int32MultiArray, qos.SENSOR_STREAM)]
@@ -61,7 +67,20 @@ class TrackerPorts:
         self._now = 0.0
 
     def take(self, topic: str, msg: Any) -> None:
-        """Take one detection (its sensor is the topic's pursuer), if it can be used."""
+        """Take one detection (its sensor is the topic's pursuer) or capture, if usable."""
+        if topic in self._captures:
+            try:
+                cap = validation.capture(cv.capture_from_msg(msg, self._captures[topic]))
+                if (cap.pursuer, cap.target_id) in self._caught:
+                    raise validation.MessageError(
+                        f'target_{cap.target_id} was caught by pursuer_{cap.pursuer} '
+                        'before: a repeat')
+            except ValueError as exc:
+                self.refused.add(topic, exc)
+                return
+            self._caught.add((cap.pursuer, cap.target_id))
+            self._inputs.captures.append(cap)
+            return
         sensor = self._sensor_of[topic]
         try:
             det = validation.detection(cv.detection_from_msg(msg, sensor))

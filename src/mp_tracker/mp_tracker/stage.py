@@ -1,17 +1,19 @@
-"""The tracker stage: every sensor's detections in, partial and confirmed tracks out.
+"""The tracker stage: every sensor's detections and the captures in, tracks out.
 
 ROS-free. Detections are taken as they come; at ``update_rate`` (on the steps a
 :class:`mp_msgs_py.cadence.Cadence` picks, so a node and the in-process runner update on the
-same steps) those stamped up to now are associated, dead tracks are deleted, and the live
-tracks are estimated at now.
+same steps) those stamped up to now are associated, the track of each target caught since
+the last update is ended (:func:`mp_msgs_py.capture.caught_track`), dead tracks are deleted,
+and the live tracks are estimated at now.
 """
 
 from dataclasses import dataclass, field, fields
 from typing import Optional
 
 from mp_msgs_py.cadence import Cadence
+from mp_msgs_py.capture import caught_track
 from mp_msgs_py.config import param, StageConfig
-from mp_msgs_py.domain import Detection, TrackEstimate
+from mp_msgs_py.domain import Capture, Detection, TrackEstimate
 from mp_msgs_py.scenario import Scenario
 from mp_tracker.tracker import CONFIRMED, PARTIAL, TENTATIVE, Tracker, TrackerConfig
 
@@ -57,9 +59,11 @@ class TrackerStageConfig(TrackerConfig):
 
 @dataclass
 class TrackerInputs:
-    """Detections that arrived since the last step."""
+    """Detections and captures that arrived since the last step."""
 
     detections: list[Detection] = field(default_factory=list)
+    captures: list[Capture] = field(default_factory=list)
+    """Targets caught (by whom, where, when): each one's track is ended."""
 
 
 @dataclass
@@ -83,6 +87,7 @@ class TrackerStage:
         self.tracker = Tracker(config.tracker_config(scenario), scenario.boundary)
         self._cadence = Cadence(1.0 / config.update_rate)
         self._pending: list[Detection] = []
+        self._caught: list[Capture] = []
         self._announced: dict[int, str] = {}
 
     @property
@@ -94,6 +99,7 @@ class TrackerStage:
         """Take ``inputs``; if an update is due at ``t``, update and return the tracks."""
         if inputs is not None:
             self._pending += inputs.detections
+            self._caught += inputs.captures
         if not self._cadence.due(t):
             return None
         # A detection stamped later than now waits for the update at or after its stamp.
@@ -102,6 +108,18 @@ class TrackerStage:
         tr = self.tracker
         tr.process(ready)
         out = TrackerOutputs(t, [], [], {})
+        # A caught target's track ends with it, rather than live on unsupported (up to
+        # support_max) as if its target could still be there.
+        caught, self._caught = self._caught, []
+        for cap in sorted(caught, key=lambda c: (c.stamp, c.pursuer)):
+            est = {tid: track.estimate(cap.stamp) for tid, track in tr.tracks.items()
+                   if tr.status(track) != TENTATIVE}
+            tid = caught_track({k: (e.x, e.y) for k, e in est.items()}, cap.x, cap.y)
+            if tid is not None:
+                tr.end(tid)
+                self._announced.pop(tid, None)
+                out.notes.append(f'track_{tid} ended: its target was caught by '
+                                 f'pursuer_{cap.pursuer} at t={cap.stamp:.2f} s')
         for gone in tr.prune(t):
             if self._announced.pop(gone.track_id, None) is not None:
                 out.notes.append(f'track_{gone.track_id} deleted (left S or lost)')

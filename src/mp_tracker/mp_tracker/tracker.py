@@ -165,6 +165,13 @@ class Tracker:
             self._seen_pruned = now
         return out
 
+    def end(self, track_id: int) -> Track:
+        """Delete a live track whose target is known gone (caught); return it."""
+        track = self.tracks.pop(track_id)
+        self._status.pop(track_id, None)
+        self.deleted.append(track)
+        return track
+
     def by_status(self, status: str) -> list[Track]:
         """Return the live tracks of one status, by id."""
         return [t for _, t in sorted(self.tracks.items()) if self.status(t) == status]
