@@ -1,6 +1,7 @@
 """The tracker's fast paths (issue 15) against the plain computations they replace."""
 
 import gc
+import math
 
 from hypothesis import given, settings, strategies as st
 import numpy as np
@@ -9,8 +10,9 @@ from mp_msgs_py.domain import Detection
 from mp_msgs_py.hypothesis import time_in_s
 from mp_msgs_py.scenario import load_scenario
 from mp_sim.world import World
+from mp_tracker.associator import GnnAssociator
 from mp_tracker.deleter import Deleter
-from mp_tracker.hypothesiser import Hypothesiser
+from mp_tracker.hypothesiser import Hypothesis, Hypothesiser
 from mp_tracker.track import Track, TrackModel
 from mp_tracker.tracker import CONFIRMED, PARTIAL, TENTATIVE, Tracker, TrackerConfig
 
@@ -98,3 +100,41 @@ def test_kept_statuses_are_the_computed_ones():
     assert seen == {TENTATIVE, PARTIAL, CONFIRMED}
     assert set(tracker._status) <= set(tracker.tracks)
     assert np.isfinite(list(tracker.confirmed_at.values())).all()
+
+
+def _plain_hypothesise(h, track, detections, t):
+    mean, var = track.predict(t)
+    nearest = min(track.detections, key=lambda d: abs(d.stamp - t))
+    reach = h.reach(nearest.stamp, t)
+    out = []
+    for i, d in enumerate(detections):
+        d2, s = h.distance(mean, var, d)
+        if h.in_fit_gate(d2) and math.hypot(d.x - nearest.x, d.y - nearest.y) <= reach:
+            out.append(Hypothesis(track, i, d2, d2 + 2.0 * math.log(s)))
+    return out
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2 ** 32 - 1), st.integers(1, 12), st.integers(0, 8),
+       st.floats(0.0, 3.0))
+def test_hypotheses_are_the_plain_gates(seed, n_track, n_det, later):
+    """Tracks near and far from the detections, gated as before: the same hypotheses."""
+    rng = np.random.default_rng(seed)
+    h = Hypothesiser(13.8, 0.3, SIGMA)
+    tracks = []
+    for k in range(4):
+        track = Track(k, MODEL)
+        x, y, vx, vy = *rng.uniform(0.0, 4.0, 2), *rng.uniform(-0.3, 0.3, 2)
+        for i in range(n_track):
+            t = 0.1 * i
+            track.add(Detection(t, 0, x + vx * t + rng.normal(0, SIGMA),
+                                y + vy * t + rng.normal(0, SIGMA), COV))
+        tracks.append(track)
+    t = 0.1 * n_track + later
+    dets = [Detection(t, 1, *rng.uniform(0.0, 4.0, 2), COV) for _ in range(n_det)]
+    dets += [Detection(t, 1, *tr.predict(t)[0] + rng.normal(0, SIGMA, 2), COV)
+             for tr in tracks[:2]]
+    for track in tracks:
+        assert h.hypothesise(track, dets, t) == _plain_hypothesise(h, track, dets, t)
+    assoc = GnnAssociator(h).associate(tracks, dets, t)
+    assert all(0 <= i < len(dets) for i in assoc)

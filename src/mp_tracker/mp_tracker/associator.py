@@ -40,10 +40,14 @@ class GnnAssociator:
             raise ValueError(f'one sensor per association, got {sorted(sensors)}')
         sensor = sensors.pop()
         cost = np.full((len(detections), len(tracks)), _NONE)
+        hypotheses = 0
         for j, track in enumerate(tracks):
             if track.holds(sensor, t):
                 continue
             for h in self.hypothesiser.hypothesise(track, detections, t):
                 cost[h.detection, j] = h.cost
+                hypotheses += 1
+        if not hypotheses:
+            return {}  # every pair outside the gates: the assignment would keep none
         rows, cols = linear_sum_assignment(cost)
         return {int(i): tracks[j] for i, j in zip(rows, cols) if cost[i, j] < _NONE}

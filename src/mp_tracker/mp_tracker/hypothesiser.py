@@ -78,14 +78,19 @@ class Hypothesiser:
     def hypothesise(self, track: Track, detections: Sequence[Detection],
                     t: float) -> list[Hypothesis]:
         """Return the hypotheses of ``track`` on the detections of instant ``t``."""
-        mean, var = track.predict(t)
         nearest = self.nearest(track, t)
         reach = self.reach(nearest.stamp, t)
+        # The reach gate first: most tracks reach none of an instant's detections (they are
+        # elsewhere), and then need no prediction.
+        near = [i for i, d in enumerate(detections)
+                if math.hypot(d.x - nearest.x, d.y - nearest.y) <= reach]
+        if not near:
+            return []
+        mean, var = track.predict(t)
         out = []
-        for i, d in enumerate(detections):
-            d2, s = self.distance(mean, var, d)
-            if self.in_fit_gate(d2) and math.hypot(d.x - nearest.x,
-                                                   d.y - nearest.y) <= reach:
+        for i in near:
+            d2, s = self.distance(mean, var, detections[i])
+            if self.in_fit_gate(d2):
                 out.append(Hypothesis(track, i, d2, d2 + 2.0 * math.log(s)))
         return out
 
@@ -98,7 +103,8 @@ class Hypothesiser:
             # Forgotten with the track (its id is free again only once the track is gone).
             kept = _Stamps(track, partial(_forget, self._stamps, key))
             self._stamps[key] = kept
-        kept.update()
+        if len(kept.stamps) != len(track.detections):
+            kept.update()
         stamps = kept.stamps
         if not kept.ordered or not stamps or t != t:
             return min(track.detections, key=lambda d: abs(d.stamp - t))
