@@ -173,12 +173,15 @@ def test_a_killed_stage_is_restarted_and_the_run_still_catches(tmp_path, ros_dom
     assert all(set(who) <= set(late) and t >= 15.0 for t, who in status['timed_out_steps'])
     restarted_at = status['timed_out_steps'][-1][0]
     run = load_run(out / 'bag')
-    # After the restart pursuer_3 is driven (by its pursuit, on the planner's plan) and
-    # catches.
+    # After the restart pursuer_3 is driven (by its pursuit, on the planner's plan), and
+    # the robots catch: pursuer_3 target_0 when its pursuit restarted (the planner kept its
+    # decisions); some target when the planner did (it decides afresh).
     rows = run.pursuers[3]
     later = rows[rows[:, 0] > restarted_at + 0.5]
     assert np.hypot(*(later[-1, 1:3] - later[0, 1:3])) > 0.5
-    assert 0 in {c.target_id for c in run.captures}, (run.captures, status, after[-3000:])
+    caught = {c.target_id for c in run.captures if c.stamp > restarted_at}
+    assert (0 in caught) if node.startswith('pursuit') else caught, (
+        run.captures, status, after[-3000:])
 
 
 def test_respawn_refuses_the_nodes_whose_state_is_the_run():
