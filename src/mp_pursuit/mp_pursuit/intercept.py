@@ -140,11 +140,9 @@ def _gradient(cx, cy, r, turn, px, py) -> tuple[float, float]:
 
 def _first_root(x, y, theta, r, v, tx, ty, tvx, tvy, horizon, tol, scan_step):
     """Return ``(t, turn)``: the first t with min over both turns of g(t) <= 0."""
-    centres = {turn: turn_centre(x, y, theta, r, turn) for turn in (1, -1)}
-
-    def g(t, turn):
-        (cx, cy), start = centres[turn], theta - turn * 0.5 * math.pi
-        length, _ = _length_from(cx, cy, start, r, turn, tx + tvx * t, ty + tvy * t)
+    def g(t, turn, cx, cy):
+        length, _ = _length_from(cx, cy, theta - turn * 0.5 * math.pi, r, turn, tx + tvx * t,
+                                 ty + tvy * t)
         return length / v - t
 
     # Scan the better of the two turns: where one turn's psi wraps (delta crossing the line
@@ -182,9 +180,13 @@ def _first_root(x, y, theta, r, v, tx, ty, tvx, tvy, horizon, tol, scan_step):
     a, b = float(times[i - 1]), float(times[i])
     # The scan's g at a and b is the refinement's (one point's L is the vectorised L to the
     # bit), so it is not computed again.
-    roots = [(_refine(lambda t, s=turn: float(g(t, s)), *centres[turn], r, v, turn, tx, ty,
-                      tvx, tvy, a, b, tol, float(values[i - 1]), float(values[i])), turn)
-             for turn, values in ((1, left), (-1, right)) if values[i] <= 0.0]
+    roots = []
+    for turn, values in ((1, left), (-1, right)):
+        if values[i] <= 0.0:
+            cx, cy = turn_centre(x, y, theta, r, turn)
+            roots.append((_refine(lambda t, s=turn, cx=cx, cy=cy: float(g(t, s, cx, cy)), cx,
+                                  cy, r, v, turn, tx, ty, tvx, tvy, a, b, tol,
+                                  float(values[i - 1]), float(values[i])), turn))
     return min(roots)
 
 
