@@ -113,6 +113,18 @@ def test_stationary_target():
     assert sol.time == pytest.approx(float(length) / V, abs=1e-9)
 
 
+@pytest.mark.parametrize('speed', [5e-324, 1e-300, 1e-178, 1e-160, 1e-13, 1e-12])
+@pytest.mark.parametrize('heading', [0.0, 1.0, -2.5])
+def test_a_nearly_still_target_is_a_still_one(speed, heading):
+    # speed ** 2 underflowed to 0 below about 1e-162 m/s: ZeroDivisionError (a track's
+    # velocity is any finite number its message carries).
+    still = solve(0.0, 0.0, 0.3, V, W, 3.0, 1.0, 0.0, 0.0, 100.0)
+    sol = solve(0.0, 0.0, 0.3, V, W, 3.0, 1.0, speed * math.cos(heading),
+                speed * math.sin(heading), 100.0)
+    assert sol.status == still.status
+    assert sol.time == pytest.approx(still.time, abs=1e-9)
+
+
 def test_target_heading_straight_at_the_pursuer():
     sol = solve(0, 0, 0, V, W, 5, 0, -0.3, 0, 100)
     assert sol.time == pytest.approx(5 / (V + 0.3), abs=1e-9)

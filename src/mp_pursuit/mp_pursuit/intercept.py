@@ -27,6 +27,8 @@ from typing import Optional
 import numpy as np
 
 TWO_PI = 2.0 * math.pi
+STILL = 1e-12
+"""Target speed (m/s) below which the solver treats a target as standing still."""
 
 
 class Status(Enum):
@@ -153,7 +155,8 @@ def _first_root(x, y, theta, r, v, tx, ty, tvx, tvy, horizon, tol, scan_step):
     # when the target runs over the pursuer) happen while the target is that close: sample
     # that stretch densely.
     speed = math.hypot(tvx, tvy)
-    if speed > 0.0:
+    # Slower than STILL is standing still here (and speed ** 2 may underflow to 0).
+    if speed > STILL:
         t_close = max(0.0, ((x - tx) * tvx + (y - ty) * tvy) / speed ** 2)
         miss = math.hypot(tx + tvx * t_close - x, ty + tvy * t_close - y)
         if miss < 2.0 * r:
