@@ -100,7 +100,12 @@ def reference_channel(graph, start, start_xy, gain, observe, weights):
 
 @st.composite
 def graphs(draw):
-    n = draw(st.integers(1, 40))
+    weights = Weights(*draw(st.tuples(st.sampled_from([0.0, 0.5, 1.0, 5.0]),
+                                      st.sampled_from([0.0, 1.0, 10.0]),
+                                      st.sampled_from([0.0, 0.2, 1.0]))))
+    # Without a distance cost every bound ties and the search visits every simple path
+    # (both searches): small graphs only then.
+    n = draw(st.integers(1, 40 if weights.w3 > 0.0 else 10))
     rng = np.random.default_rng(draw(st.integers(0, 10**6)))
     kind = draw(st.sampled_from(['grid', 'random', 'path']))
     if kind == 'grid' and n >= 4:
@@ -127,9 +132,6 @@ def graphs(draw):
     rounded = draw(st.booleans())  # gains of few values: equal rewards are common
     gain = {c: float(np.round(rng.uniform(-0.2, 0.4), 1) if rounded else
                      rng.uniform(-0.2, 0.4)) for c in g.nodes}
-    weights = Weights(*draw(st.tuples(st.sampled_from([0.0, 0.5, 1.0, 5.0]),
-                                      st.sampled_from([0.0, 1.0, 10.0]),
-                                      st.sampled_from([0.0, 0.2, 1.0]))))
     start = int(rng.integers(reachable))
     start_xy = xy[start] if draw(st.booleans()) else tuple(rng.uniform(0, 8, 2))
     return g, start, start_xy, gain, observe, weights
@@ -138,12 +140,16 @@ def graphs(draw):
 @given(graphs())
 @settings(max_examples=300, deadline=None)
 def test_bounds_are_the_dijkstra_labels_to_the_bit(case):
+    # Every state the search reads: those holding their cell's tracks, and the start's.
     graph, start, start_xy, gain, observe, weights = case
     _, _, cells, mask, g, nbrs, ones = setup(*case)
     w1, w2, w3 = weights.w1, weights.w2, weights.w3
     expected = reference_labels(cells, nbrs, mask, g, ones, w1, w2, w3)
-    got = dict(zip(cells, _bounds(cells, nbrs, mask, g, ones, w1, w2, w3)))
-    assert got == expected
+    got = dict(zip(cells, _bounds(cells, nbrs, mask, g, ones, w1, w2, w3, start)))
+    assert got[start] == expected[start]
+    for c in cells:
+        read = [m for m in range(len(ones)) if m & mask[c] == mask[c]]
+        assert [got[c][m] for m in read] == [expected[c][m] for m in read]
 
 
 @given(graphs(), st.booleans())

@@ -133,8 +133,9 @@ def cell_graph(graph: nx.Graph) -> CellGraph:
 
 
 def _labels(src: np.ndarray, dst: np.ndarray, step: np.ndarray, cell_mask: np.ndarray,
-            gains: np.ndarray, ones: list[int], w1: float, w2: float) -> np.ndarray:
-    """Return the label (cells, credited sets) of every state: minus its bound.
+            gains: np.ndarray, ones: list[int], w1: float, w2: float,
+            start: int | None = None) -> np.ndarray:
+    """Return the label (cells, credited sets) of the states a search reads: minus the bound.
 
     ``src, dst, step`` are the arcs of the reversed product graph's cells (grouped by
     ``dst``) and their costs ``w3 d``. The label of (c, m) is the minimum over walks from
@@ -143,36 +144,51 @@ def _labels(src: np.ndarray, dst: np.ndarray, step: np.ndarray, cell_mask: np.nd
     d)``, found by Bellman-Ford rounds over all states at once, each round relaxing only the
     arcs out of cells whose labels changed in the previous one. Every value is a sum along
     one walk, added in the order a Dijkstra search adds it (from the walk's end, ``label +
-    w3 d``), and the least solution is unique: these are that search's labels to the bit,
-    for every state (those no walk enters too: they are relaxed, never propagated).
+    w3 d``), and the least solution is unique: these are that search's labels to the bit.
+    Only the states that hold their cell's tracks (``m & mask == mask``) are solved, and
+    every state of cell ``start`` (the search begins at (start, 0)); the others keep their
+    terminal value (no walk is in them, no label reads them).
     """
+    layers = len(ones)
     label = -(w1 * np.array(ones, dtype=float)[None, :] + w2 * gains[:, None])
     if not len(src):
         return label
-    # The state an arc into (src, m | mask[src]) comes from, for every m: the only valid one.
-    read = np.arange(len(ones))[None, :] | cell_mask[src][:, None]
+    wanted = (np.arange(layers)[None, :] & cell_mask[:, None]) == cell_mask[:, None]
+    if start is not None:
+        wanted[start] = True
+    # One entry per (arc, layer of its dst solved): the flat state it relaxes and reads.
+    arc, layer = np.nonzero(wanted[dst])
+    into = dst[arc] * layers + layer
+    order = np.argsort(into, kind='stable')  # grouped by the state relaxed: one reduceat
+    arc, layer, into = arc[order], layer[order], into[order]
+    read_cell = src[arc]
+    read = read_cell * layers + (layer | cell_mask[read_cell])
+    cost_step = step[arc]
+    flat = label.reshape(-1)
     changed = np.ones(len(gains), bool)
     while True:
-        arcs = np.flatnonzero(changed[src])
-        if not len(arcs):
+        act = np.flatnonzero(changed[read_cell])
+        if not len(act):
             return label
-        cost = label[src[arcs][:, None], read[arcs]] + step[arcs][:, None]
-        into = dst[arcs]
-        first = np.flatnonzero(np.concatenate([[True], into[1:] != into[:-1]]))
-        best = np.minimum.reduceat(cost, first, axis=0)
-        targets = into[first]
-        lower = best < label[targets]
+        cost = flat.take(read[act]) + cost_step[act]
+        targets = into[act]
+        first = np.flatnonzero(np.concatenate([[True], targets[1:] != targets[:-1]]))
+        best = np.minimum.reduceat(cost, first)
+        targets = targets[first]
+        lower = best < flat.take(targets)
+        hit = targets[lower]
+        flat[hit] = best[lower]
         changed = np.zeros(len(gains), bool)
-        changed[targets[lower.any(axis=1)]] = True
-        label[targets] = np.where(lower, best, label[targets])
+        changed[hit // layers] = True
 
 
 def _bounds(cells: list, nbrs: Mapping[int, list], mask: Mapping[int, int],
-            g: Mapping[int, float], ones: list[int], w1: float, w2: float,
-            w3: float) -> list[list[float]]:
+            g: Mapping[int, float], ones: list[int], w1: float, w2: float, w3: float,
+            start: int | None = None) -> list[list[float]]:
     """Return, per cell of ``cells``, :func:`_labels` of every credited set (indexed by m).
 
-    ``nbrs[c]`` are c's ``(neighbour, arc length)``, ``mask[c]`` its tracks' bits.
+    ``nbrs[c]`` are c's ``(neighbour, arc length)``, ``mask[c]`` its tracks' bits; every
+    state of cell ``start`` is solved.
     """
     at = {c: i for i, c in enumerate(cells)}
     src = [at[c2] for c2 in cells for _ in nbrs[c2]]
@@ -182,7 +198,8 @@ def _bounds(cells: list, nbrs: Mapping[int, list], mask: Mapping[int, int],
     return _labels(np.array(src, dtype=np.intp)[order], np.array(dst, dtype=np.intp)[order],
                    np.array(step, dtype=float)[order],
                    np.array([mask[c] for c in cells], dtype=np.int64),
-                   np.array([g[c] for c in cells], dtype=float), ones, w1, w2).tolist()
+                   np.array([g[c] for c in cells], dtype=float), ones, w1, w2,
+                   None if start is None else at[start]).tolist()
 
 
 def best_channel(graph: nx.Graph, start: int, start_xy: Sequence[float],
@@ -222,7 +239,8 @@ def best_channel(graph: nx.Graph, start: int, start_xy: Sequence[float],
     ones = [bin(m).count('1') for m in range(full + 1)]
     rows = _labels(comp.src, comp.dst, w3 * dist,
                    np.array([mask[c] for c in component], dtype=np.int64),
-                   np.array([g[c] for c in component], dtype=float), ones, w1, w2).tolist()
+                   np.array([g[c] for c in component], dtype=float), ones, w1, w2,
+                   i_start).tolist()
     row = dict(zip(component, rows))
 
     def terminal(c: int, m: int) -> float:

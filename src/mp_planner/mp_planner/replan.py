@@ -19,6 +19,7 @@ from mp_msgs_py.hypothesis import TrackHypothesis  # noqa: F401 (the planner's i
 from mp_planner.channel import (
     best_channel,
     cell_graph,
+    CellGraph,
     Channel,
     channel_waypoints,
     smooth_waypoints,
@@ -52,6 +53,17 @@ class DetectionPlan:
     channel: Channel
     waypoints: tuple[tuple[float, float], ...]
     decomposition: Decomposition
+
+
+@dataclass(frozen=True, eq=False)
+class _Cells:
+    """What a replan keeps of one decomposition (a :class:`CellCache` entry)."""
+
+    decomposition: Decomposition
+    intervals: tuple  # (lo, hi) of the cells' centroids, from heading_intervals
+    graph: CellGraph
+    observe: dict  # cell index -> the tracks whose C-target holds it
+    indices: list  # the cells' indices, in order
 
 
 class CellCache:
@@ -134,22 +146,28 @@ def plan_detection(boundary: np.ndarray, free: BaseGeometry,
                 regions = [hypothesis_c_target(t.points, t.half_width, r) for t in tracks]
                 d = decompose(free, regions)
                 cents = np.array([c.centroid for c in d.cells]).reshape(-1, 2)
-                return d, heading_intervals(boundary, rule, cents, np.full(len(cents), r)), \
-                    cell_graph(d.graph)
+                observe = {c.index: frozenset(tracks[j].track_id for j in c.label)
+                           for c in d.cells}
+                return _Cells(d, heading_intervals(boundary, rule, cents, np.full(len(cents), r)),
+                              cell_graph(d.graph), observe, [c.index for c in d.cells])
             key = (r, tuple(tracks), panels_per_metre)
             per_radius[r] = key, cache.get(key, cells)
-        key, (d, (c_lo, c_hi), prepared) = per_radius[r]
+        key, entry = per_radius[r]
+        d, (c_lo, c_hi) = entry.decomposition, entry.intervals
         start = d.locate(centres[i, 0], centres[i, 1], tolerance=0.5)
         if start is None:
             continue  # not in the free space (in collision): nothing to plan from
-        # The candidates' search among the sensors' interval ends, once for all the
-        # pursuers planned on these cells (the moved sensor's own ends are taken off).
-        ranks = cache.ranks(key, lambda c_lo=c_lo, c_hi=c_hi: end_ranks(lo, hi, c_lo, c_hi))
+        ranks = None
+        if np.count_nonzero(radii == r) > 1:
+            # Others may be planned on these cells: the candidates' search among the
+            # sensors' interval ends is made once for them all (the moved sensor's own ends
+            # are then taken off).
+            ranks = cache.ranks(key, lambda c_lo=c_lo, c_hi=c_hi: end_ranks(lo, hi, c_lo, c_hi))
         gains = gains_from_intervals(rule, lo, hi, k, i, c_lo, c_hi, now=now, ranks=ranks)
-        gain = {c.index: float(g) for c, g in zip(d.cells, gains)}
-        observe = {c.index: frozenset(tracks[j].track_id for j in c.label) for c in d.cells}
+        gain = dict(zip(entry.indices, gains.tolist()))
+        observe = entry.observe
         channel = best_channel(d.graph, start, tuple(centres[i]), gain, observe, weights,
-                               prepared)
+                               entry.graph)
         waypoints = smooth_waypoints(d.free, centres[i], channel_waypoints(d.graph,
                                                                            channel.cells))
         plans.append(DetectionPlan(i, channel, tuple(waypoints), d))
