@@ -73,10 +73,13 @@ class Bus:
 
     def __init__(self, stages: list[Any], link: Optional[FaultyLink] = None,
                  keep: Optional[Callable[[str], bool]] = None):
-        self._readers: dict[str, list[Any]] = defaultdict(list)
+        # Each subscriber's bound take, by topic: a 20-pursuer step delivers some 400
+        # odometries, so neither the method nor a topic's absolute name is looked up anew.
+        self._readers: dict[str, list[Callable[[str, Any], None]]] = defaultdict(list)
         for stage in stages:
             for topic in stage.subscriptions:
-                self._readers[topic.name].append(stage)
+                self._readers[topic.name].append(stage.take)
+        self._absolute: dict[str, str] = {}
         self.wire: list[tuple[str, int, Any]] = []
         """``(absolute topic, sim time in ns, message)``: what a recorder would write."""
         self.link = link
@@ -87,18 +90,23 @@ class Bus:
     def publish(self, t: float, box: Outbox) -> None:
         """Deliver every message of ``box`` published at ``t`` (and the link's now due)."""
         stamp = cv.nanoseconds(t)
+        keep, link, readers, absolute = self.keep, self.link, self._readers, self._absolute
+        wire = self.wire
         for topic, msg in box:
-            if self.keep is None or self.keep(topic):
-                self.wire.append((topic if topic.startswith('/') else f'/{topic}', stamp, msg))
-            if self.link is not None:
-                self.link.send(t, topic, msg)
+            if keep is None or keep(topic):
+                name = absolute.get(topic)
+                if name is None:
+                    name = absolute[topic] = topic if topic.startswith('/') else f'/{topic}'
+                wire.append((name, stamp, msg))
+            if link is not None:
+                link.send(t, topic, msg)
                 continue
-            for reader in self._readers.get(topic, ()):
-                reader.take(topic, msg)
-        if self.link is not None:
-            for topic, msg in self.link.due(t):
-                for reader in self._readers.get(topic, ()):
-                    reader.take(topic, msg)
+            for take in readers.get(topic, ()):
+                take(topic, msg)
+        if link is not None:
+            for topic, msg in link.due(t):
+                for take in readers.get(topic, ()):
+                    take(topic, msg)
 
 
 StageHook = Callable[[str, Any, float, float, Outbox], None]

@@ -25,7 +25,7 @@ The layouts are chosen so that a stock ``ros2 topic echo`` shows what each field
 """
 
 import math
-from typing import Any, Callable, Optional, Sequence
+from typing import Any, Callable, Sequence
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -55,6 +55,8 @@ UNKNOWN_VARIANCE = 1.0e6
 """Variance (m^2 or rad^2) written for components a message cannot know (REP 145 style)."""
 
 _NS = 1_000_000_000
+_UNREAD = object()
+"""What :class:`Deferred` has not read yet (a decoder may return None)."""
 
 
 class Deferred:
@@ -73,7 +75,9 @@ class Deferred:
         self.encoder = encoder
         self.args = args
         self._msg = None
-        self._read: Optional[dict] = None
+        # What was read, by decoder (by (decoder, extra) when it takes more than the
+        # message): a reading with no extra is then one dict lookup (:func:`read`).
+        self._read: dict = {}
 
     @property
     def msg(self) -> Any:
@@ -88,11 +92,10 @@ class Deferred:
 
     def read(self, fn: Callable[..., Any], *extra: Any) -> Any:
         """Return ``fn(message, *extra)``, computed once (``fn`` must be pure)."""
-        key = (fn, extra)
-        if self._read is None:
-            self._read = {}
-        elif key in self._read:
-            return self._read[key]
+        key = (fn, extra) if extra else fn
+        value = self._read.get(key, _UNREAD)
+        if value is not _UNREAD:
+            return value
         pure = _ROUND_TRIPS.get((self.encoder, fn))
         if pure is not None:
             value = pure(*self.args, *extra)
@@ -112,6 +115,12 @@ def build(encoder: Callable[..., Any], *args: Any) -> Any:
 def read(msg: Any, fn: Callable[..., Any], *extra: Any) -> Any:
     """Return ``fn(msg, *extra)`` for a pure ``fn``, once per message of the runner."""
     if type(msg) is Deferred:
+        # Most reads are of a value another reader computed (every pursuer reads every
+        # odometry): one lookup here, without the method call.
+        if not extra:
+            value = msg._read.get(fn, _UNREAD)
+            if value is not _UNREAD:
+                return value
         return msg.read(fn, *extra)
     return fn(msg, *extra)
 

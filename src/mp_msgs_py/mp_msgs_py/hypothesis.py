@@ -32,8 +32,27 @@ SIGMAS = 2.0
 """Half-width of a band in standard deviations of the predicted position."""
 MIN_HALF_WIDTH = 0.05
 """Floor of a band's half-width (m): a many-times-observed line is still a target's width."""
-_ON_EDGE = 1e-9
+ON_EDGE = 1e-9
 """Tolerance of the inside test (a cross product, m^2): a point on S's edge is inside."""
+
+Edges = tuple[tuple[float, float, float, float], ...]
+"""S's edges as ``(a_x, a_y, d_x, d_y)``, ``d = b - a``: the inside test's terms."""
+
+
+def boundary_edges(boundary: Sequence[Sequence[float]]) -> Edges:
+    """Return the edges of S (convex, counter-clockwise) for :func:`inside`."""
+    a = np.asarray(boundary, dtype=float).reshape(-1, 2)
+    d = np.roll(a, -1, axis=0) - a
+    return tuple(zip(*a.T.tolist(), *d.T.tolist()))
+
+
+def inside(edges: Edges, x: float, y: float) -> bool:
+    """Return whether ``(x, y)`` is in S (on its edge counts as in): time_in_s's test.
+
+    The same cross products as :func:`time_in_s`'s arrays, float for float, for a caller
+    that keeps S's edges (the deleter: no arrays a track and update).
+    """
+    return all(dx * (y - ay) - dy * (x - ax) >= -ON_EDGE for ax, ay, dx, dy in edges)
 
 
 @dataclass(frozen=True)
@@ -59,7 +78,7 @@ def time_in_s(boundary: Sequence[Sequence[float]], x: float, y: float, vx: float
     a = np.asarray(boundary, dtype=float)
     d = np.roll(a, -1, axis=0) - a
     cross = d[:, 0] * (y - a[:, 1]) - d[:, 1] * (x - a[:, 0])
-    if not np.all(cross >= -_ON_EDGE):
+    if not np.all(cross >= -ON_EDGE):
         return None
     return exit_time(a, x, y, vx, vy)
 

@@ -14,6 +14,10 @@ from mp_msgs_py.domain import wrap_angle
 def saturate(v: np.ndarray, w: np.ndarray, v_max: np.ndarray,
              w_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Clip each input to its bound: |v| <= v_max, |w| <= w_max (elementwise)."""
+    if type(v) is np.ndarray and type(w) is np.ndarray:
+        # The sim's arrays: the method is what np.clip calls for an array (the same loop,
+        # the same values), without np.clip's dispatch (half its 3 us a call).
+        return v.clip(-v_max, v_max), w.clip(-w_max, w_max)
     return np.clip(v, -v_max, v_max), np.clip(w, -w_max, w_max)
 
 

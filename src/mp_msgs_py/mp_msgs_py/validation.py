@@ -190,13 +190,15 @@ class Latest:
 
     def check(self, key: object, what: str, t: float, strict: bool = False) -> None:
         """Raise :class:`MessageError` if ``t`` is older than the newest taken for ``key``."""
-        last = self._stamps.get(key)
+        stamps = self._stamps
+        last = stamps.get(key)
         if last is not None and (t < last or strict and t == last):
             raise MessageError(f'{what} stamped {t:.3f} s, not newer than the latest taken '
                                f'({last:.3f} s): late or reordered')
-        self._stamps[key] = t
-        self._newest = max(self._newest, t)
-        if len(self._stamps) > self._prune_at:  # amortised: the size doubles in between
+        stamps[key] = t
+        if t > self._newest:  # max(self._newest, t), without the call (every message)
+            self._newest = t
+        if len(stamps) > self._prune_at:  # amortised: the size doubles in between
             old = self._newest - self._horizon
             self._stamps = {k: s for k, s in self._stamps.items() if s >= old}
             self._prune_at = max(64, 2 * len(self._stamps))

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import math
 from typing import Mapping, Sequence
 
-from shapely.geometry import LineString, Point
+import shapely
+from shapely.geometry import Point
 from shapely.geometry.base import BaseGeometry
 from shapely.ops import nearest_points
 from shapely.prepared import prep
@@ -42,6 +43,9 @@ class Patrol:
     def __init__(self, free: BaseGeometry, margin: float = 0.3):
         self._free = free
         self._free_prep = prep(free)
+        # The straight-line test of a leg: shapely's function on the prepared geometry,
+        # without a LineString object and the prepared wrapper (some 20 us a test).
+        shapely.prepare(free)
         self._routes = DetourPlanner(free)
         x0, y0, x1, y1 = free.bounds
         self._box = (x0, y0, x1, y1)
@@ -94,7 +98,7 @@ class Patrol:
 
     def _route(self, start: Sequence[float], goal: tuple[float, float]
                ) -> list[tuple[float, float]]:
-        if self._free_prep.covers(LineString([tuple(start), goal])):
+        if shapely.covers(self._free, shapely.linestrings([tuple(start), goal])):
             return [goal]
         route = self._routes.route(start, goal)
         return list(route) if route else [goal]

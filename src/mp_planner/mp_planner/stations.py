@@ -14,7 +14,8 @@ import math
 from typing import Mapping, Sequence
 
 import numpy as np
-from shapely.geometry import LineString, Point
+import shapely
+from shapely.geometry import Point
 from shapely.geometry.base import BaseGeometry
 from shapely.prepared import prep
 
@@ -46,6 +47,9 @@ class Stations:
         self._boundary = np.asarray(boundary, dtype=float)
         self._free = free
         self._free_prep = prep(free)
+        # The straight-line test of a leg: shapely's function on the prepared geometry,
+        # without a LineString object and the prepared wrapper (some 20 us a test).
+        shapely.prepare(free)
         x0, y0, x1, y1 = free.bounds
         grid = [(x, y) for x in np.arange(x0 + GRID / 2, x1, GRID)
                 for y in np.arange(y0 + GRID / 2, y1, GRID)]
@@ -117,7 +121,7 @@ class Stations:
                gain: float) -> Station:
         if math.hypot(goal[0] - start[0], goal[1] - start[1]) < 1e-6:
             return Station(goal, (), gain)
-        if self._free_prep.covers(LineString([tuple(start), goal])):
+        if shapely.covers(self._free, shapely.linestrings([tuple(start), goal])):
             return Station(goal, (goal,), gain)
         route = self._routes.route(start, goal)
         return Station(goal, tuple(route) if route else (), gain)

@@ -63,14 +63,16 @@ class PursuitPorts:
     def take(self, topic: str, msg: Any) -> None:
         """Take odometry (own or another robot's), a plan, a target or a track, if usable."""
         try:
-            if topic == self.odom_topic:
+            # Another robot's odometry first: the most of what a pursuit takes (n - 1 a step).
+            other = self._others.get(topic)
+            if other is not None:
+                stamp, pose = cv.read(msg, cv.checked_odometry)
+                self._latest.check(topic, 'odometry', stamp)
+                self._inputs.others[other] = pose
+            elif topic == self.odom_topic:
                 odom = cv.read(msg, cv.checked_odometry)
                 self._latest.check(topic, 'odometry', odom[0])
                 self._inputs.odom = odom
-            elif topic in self._others:
-                stamp, pose = cv.read(msg, cv.checked_odometry)
-                self._latest.check(topic, 'odometry', stamp)
-                self._inputs.others[self._others[topic]] = pose
             elif topic == self._plan:
                 plan = validation.path(*cv.path_from_msg(msg))
                 self._latest.check(topic, 'plan', plan[0], strict=True)

@@ -37,6 +37,9 @@ class SimPorts:
               for leaf, kind, profile in per for i in range(n)),
             Topic(names.GROUND_TRUTH_TARGETS, Odometry, qos.SENSOR_STREAM),
             Topic(names.TARGET_EXITS, Odometry, qos.EVENTS)]
+        # Named once: a step publishes every pursuer's odometry.
+        self._odom_topics = [names.pursuer_topic(i, names.ODOM) for i in range(n)]
+        self._frames = [names.pursuer_base_frame(i) for i in range(n)]
         self._inputs = SimInputs()
         self.refused = validation.Refusals()
         """cmd_vel messages refused (non-finite values)."""
@@ -71,9 +74,9 @@ class SimPorts:
         self.last = out
         t, enc = out.t, self._encode
         box: Outbox = [(names.CLOCK, enc(cv.clock_msg, t))]
-        box += [(names.pursuer_topic(i, names.ODOM),
-                 enc(cv.odometry_from_state, s, t, names.pursuer_base_frame(i)))
-                for i, s in enumerate(out.pursuers)]
+        odometry = cv.odometry_from_state
+        box += [(topic, enc(odometry, s, t, frame))
+                for topic, s, frame in zip(self._odom_topics, out.pursuers, self._frames)]
         box += [(names.GROUND_TRUTH_TARGETS, enc(cv.target_to_msg, s)) for s in out.targets]
         box += [(names.pursuer_topic(d.sensor, names.DETECTIONS), enc(cv.detection_to_msg, d))
                 for d in out.detections]

@@ -36,10 +36,8 @@ rate, scale it by 10 Hz / rate.
 from dataclasses import dataclass, field
 from typing import Sequence
 
-import numpy as np
-
 # The inside test of time_in_s, whose answer (None or not) is all left_s asks of it.
-from mp_msgs_py.hypothesis import _ON_EDGE
+from mp_msgs_py.hypothesis import boundary_edges, Edges, inside
 from mp_tracker.track import Track
 
 
@@ -63,13 +61,10 @@ class Deleter:
     """s; added to the allowance per detection in the track's counted events."""
     support_max: float
     """s; the most any track may go without support."""
-    _edges: tuple = field(init=False, repr=False, compare=False)
+    _edges: Edges = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        # Each edge of S as (a_x, a_y, d_x, d_y), d = b - a: time_in_s's cross products.
-        a = np.asarray(self.boundary, dtype=float).reshape(-1, 2)
-        d = np.roll(a, -1, axis=0) - a
-        object.__setattr__(self, '_edges', tuple(zip(*a.T.tolist(), *d.T.tolist())))
+        object.__setattr__(self, '_edges', boundary_edges(self.boundary))
 
     def allowance(self, track: Track) -> float:
         """Return how long (s) a partial or confirmed track may go without support."""
@@ -98,8 +93,7 @@ class Deleter:
         (px, py), (vx, vy) = pc.tolist(), v.tolist()
         for t in (now - self.exit_margin, now):
             x, y = px + vx * (t - tc), py + vy * (t - tc)
-            if all(dx * (y - ay) - dy * (x - ax) >= -_ON_EDGE
-                   for ax, ay, dx, dy in self._edges):
+            if inside(self._edges, x, y):
                 return False
         return True
 

@@ -59,6 +59,7 @@ class Track:
     _samples: set = field(default_factory=set, repr=False)
     _fit: Optional[Fit] = field(default=None, repr=False)
     _events: Optional[list[Event]] = field(default=None, repr=False)
+    _counted: Optional[list[Event]] = field(default=None, repr=False)
     _last: float = field(default=-math.inf, repr=False)
 
     def add(self, det: Detection) -> bool:
@@ -70,7 +71,7 @@ class Track:
         self._samples.add((det.sensor, instant(det.stamp)))
         self.detections.append(det)
         self._last = max(self._last, det.stamp)
-        self._fit = self._events = None
+        self._fit = self._events = self._counted = None
         return True
 
     def holds(self, sensor: int, at: float) -> bool:
@@ -114,8 +115,14 @@ class Track:
         return self._events
 
     def counted_events(self) -> list[Event]:
-        """Return the events with at least ``min_detections`` detections."""
-        return counted(self.events(), self.model.min_detections)
+        """Return the events with at least ``min_detections`` detections (do not change it).
+
+        Kept until the next detection, as the events are: the deleter asks three times a
+        track and update.
+        """
+        if self._counted is None:
+            self._counted = counted(self.events(), self.model.min_detections)
+        return self._counted
 
     def event_count(self) -> int:
         """Return l: the events with at least ``min_detections`` detections."""
