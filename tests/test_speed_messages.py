@@ -11,7 +11,7 @@ import shapely
 from shapely.geometry import LineString
 from shapely.prepared import prep
 
-from mp_msgs_py import conversions as cv, validation
+from mp_msgs_py import conversions as cv, names, validation
 from mp_msgs_py.domain import Detection, UnicycleState
 from mp_msgs_py.hypothesis import boundary_edges, inside, time_in_s
 from mp_msgs_py.kinematics import saturate
@@ -166,3 +166,24 @@ def test_the_bus_records_absolute_names_and_delivers_in_order():
                         ('/y', 500_000_000, 3), ('/x/odom', 500_000_000, 4)]
     assert a.got == [('x/odom', 1), ('/clock', 2), ('x/odom', 4)]
     assert b.got == [('x/odom', 1), ('x/odom', 4)]
+
+
+def test_the_tracker_ports_keep_the_earliest_instant_counted():
+    # The rate limit's counts are pruned past the window as when the earliest was looked
+    # for at every step: the kept earliest is the counts' earliest after every step.
+    from mp_tracker.ports import TrackerPorts, WINDOW
+    sc = load_scenario('paper')
+    ports = TrackerPorts(sc)
+    p = sc.pursuers[1]
+    topic = names.pursuer_topic(1, names.DETECTIONS)
+    rate, t = sc.sensing.rate, 0.0
+    while t < 3 * WINDOW:
+        t = round(t + sc.step, 9)
+        for lag in (0.0, 0.3, 4.0):  # late ones too, within the window
+            stamp = max(0.0, round(math.floor((t - lag) * rate) / rate, 9))
+            ports.take(topic, cv.detection_to_msg(
+                Detection(stamp, 1, p.x + 0.1, p.y, (0.01, 0.0, 0.0, 0.01))))
+        ports.step(t)
+        keys = [k for _, k in ports._per_instant]
+        assert ports._first_instant == min(keys, default=math.inf)
+        assert min(keys) >= math.floor((t - WINDOW) * rate)

@@ -11,6 +11,7 @@ the nodes (:func:`stage_configs`).
 
 from collections import defaultdict
 from dataclasses import dataclass, field
+import gc
 import time
 from typing import Any, Callable, Mapping, Optional
 
@@ -109,6 +110,9 @@ class Bus:
                     take(topic, msg)
 
 
+GC_THRESHOLD = 20_000
+"""Allocations between the collections of the youngest generation during a run."""
+
 StageHook = Callable[[str, Any, float, float, Outbox], None]
 """``(stage name, its ports, t, wall seconds, what it published)``, after each step."""
 
@@ -128,6 +132,23 @@ def run_in_process(scenario: Scenario, configs: StageConfigs = StageConfigs(),
     :class:`mp_msgs_py.conversions.Deferred` messages: the same values as rclpy messages
     (which ``deferred=False`` passes, as the nodes do), built only if read as messages.
     """
+    # A run makes some 10^5 short-lived objects a simulated minute (messages, states, track
+    # estimates), next to none of them in cycles: a collection every 700 allocations (the
+    # default) cost some 5-8 % of the run's CPU time. Less often, and as before afterwards:
+    # when garbage is collected changes no value the stages compute (none reads an address
+    # or depends on a finalizer's timing; the hypothesiser's id-keyed cache checks its
+    # weak reference).
+    thresholds = gc.get_threshold()
+    gc.set_threshold(max(thresholds[0], GC_THRESHOLD), *thresholds[1:])
+    try:
+        return _run(scenario, configs, on_step, on_stage, link, keep, deferred)
+    finally:
+        gc.set_threshold(*thresholds)
+
+
+def _run(scenario: Scenario, configs: StageConfigs, on_step: Optional[Callable[[float], None]],
+         on_stage: Optional[StageHook], link: Optional[FaultyLink],
+         keep: Optional[Callable[[str], bool]], deferred: bool) -> RunData:
     sim = SimPorts(scenario, configs.sim, deferred=deferred)
     tracker = TrackerPorts(scenario, configs.tracker, deferred=deferred)
     planner = PlannerPorts(scenario, configs.planner, deferred=deferred)

@@ -64,6 +64,9 @@ class TrackerPorts:
         self._rate = scenario.sensing.rate
         self._max = config.max_detections
         self._per_instant: dict[tuple[int, int], int] = {}
+        # The earliest instant counted in _per_instant (inf: none): a step asks whether any is
+        # older than the window, and a 20-pursuer run holds hundreds.
+        self._first_instant: float = math.inf
         self._now = 0.0
 
     def take(self, topic: str, msg: Any) -> None:
@@ -102,6 +105,8 @@ class TrackerPorts:
             self.refused.add(topic, exc)
             return
         self._per_instant[key] = seen + 1
+        if key[1] < self._first_instant:
+            self._first_instant = key[1]
         self._inputs.detections.append(det)
 
     @property
@@ -114,9 +119,10 @@ class TrackerPorts:
         """Update the tracks if due at ``t``; return the tracks and counts to publish."""
         self._now = t
         oldest = math.floor((t - WINDOW) * self._rate)
-        if self._per_instant and min(k for _, k in self._per_instant) < oldest:
+        if self._first_instant < oldest:
             self._per_instant = {key: n for key, n in self._per_instant.items()
                                  if key[1] >= oldest}
+            self._first_instant = min((k for _, k in self._per_instant), default=math.inf)
         inputs, self._inputs = self._inputs, TrackerInputs()
         out = self.stage.step(t, inputs)
         if out is None:
