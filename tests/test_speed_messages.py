@@ -187,3 +187,21 @@ def test_the_tracker_ports_keep_the_earliest_instant_counted():
         keys = [k for _, k in ports._per_instant]
         assert ports._first_instant == min(keys, default=math.inf)
         assert min(keys) >= math.floor((t - WINDOW) * rate)
+
+
+def test_a_run_restores_the_collector_thresholds():
+    import dataclasses
+    import gc
+
+    from mp_bringup.runner import GC_THRESHOLD, run_in_process
+    sc = dataclasses.replace(load_scenario('paper'), duration=0.2)
+    before = gc.get_threshold()
+    seen = []
+    run_in_process(sc, on_step=lambda t: seen.append(gc.get_threshold()))
+    assert seen[0][0] >= GC_THRESHOLD and gc.get_threshold() == before
+
+    def fail(t):
+        raise RuntimeError('stop')
+    with pytest.raises(RuntimeError):
+        run_in_process(sc, on_step=fail)
+    assert gc.get_threshold() == before
