@@ -95,7 +95,8 @@ class TrackerNode(Node):
             self._free_step(now - 0.5 * self._period)
 
     def _on_detection(self, topic: str) -> None:
-        if self._settle is None:
+        # Detections only: a capture ends a track at the next update, whenever it comes.
+        if self._settle is None and topic.endswith(names.DETECTIONS):
             self._settle = self.create_timer(self.cfg.arrival_settle, self._on_settled,
                                              clock=self._steady)
 
