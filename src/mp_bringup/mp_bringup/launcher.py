@@ -311,7 +311,6 @@ class Process:
                  command: Optional[list[str]] = None, restart: int = 0):
         """Start ``spec``; ``restart`` > 0: its restart number (its log is appended to)."""
         self.spec = spec
-        self.restart = restart
         self.lines: list[str] = []
         self.command = command_line(spec) if command is None else command
         log_dir.mkdir(parents=True, exist_ok=True)
