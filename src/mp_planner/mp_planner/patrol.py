@@ -17,7 +17,6 @@ import shapely
 from shapely.geometry import Point
 from shapely.geometry.base import BaseGeometry
 from shapely.ops import nearest_points
-from shapely.prepared import prep
 
 from mp_pursuit.detour import DetourPlanner
 
@@ -42,9 +41,8 @@ class Patrol:
 
     def __init__(self, free: BaseGeometry, margin: float = 0.3):
         self._free = free
-        self._free_prep = prep(free)
-        # The straight-line test of a leg: shapely's function on the prepared geometry,
-        # without a LineString object and the prepared wrapper (some 20 us a test).
+        # Prepared once, in place: shapely's functions then use it, without a LineString
+        # object or the prepared wrapper (some 20 us a test).
         shapely.prepare(free)
         self._routes = DetourPlanner(free)
         x0, y0, x1, y1 = free.bounds
@@ -91,7 +89,7 @@ class Patrol:
 
     def _free_point(self, x: float, y: float) -> tuple[float, float]:
         p = Point(x, y)
-        if self._free_prep.contains(p):
+        if shapely.contains(self._free, p):
             return (x, y)
         q = nearest_points(self._free.buffer(-1e-6), p)[0]
         return (q.x, q.y)

@@ -17,7 +17,6 @@ import numpy as np
 import shapely
 from shapely.geometry import Point
 from shapely.geometry.base import BaseGeometry
-from shapely.prepared import prep
 
 from mp_planner.coverage import gains_from_intervals, heading_intervals, perimeter_rule
 from mp_pursuit.detour import DetourPlanner
@@ -46,14 +45,13 @@ class Stations:
     def __init__(self, boundary: Sequence[Sequence[float]], free: BaseGeometry):
         self._boundary = np.asarray(boundary, dtype=float)
         self._free = free
-        self._free_prep = prep(free)
-        # The straight-line test of a leg: shapely's function on the prepared geometry,
-        # without a LineString object and the prepared wrapper (some 20 us a test).
+        # Prepared once, in place: shapely's functions then use it, without a LineString
+        # object or the prepared wrapper (some 20 us a test).
         shapely.prepare(free)
         x0, y0, x1, y1 = free.bounds
         grid = [(x, y) for x in np.arange(x0 + GRID / 2, x1, GRID)
                 for y in np.arange(y0 + GRID / 2, y1, GRID)]
-        self.candidates = np.array([p for p in grid if self._free_prep.contains(Point(p))],
+        self.candidates = np.array([p for p in grid if shapely.contains(free, Point(p))],
                                    dtype=float).reshape(-1, 2)
         self._routes = DetourPlanner(free)
         self._rule = perimeter_rule(self._boundary, PANELS_PER_METRE)
