@@ -3,6 +3,7 @@
 import random
 
 from conftest import spin_until
+from geometry_msgs.msg import PointStamped
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
@@ -11,7 +12,7 @@ from std_msgs.msg import Header
 
 from mp_msgs_py import conversions as cv, qos
 from mp_msgs_py.cadence import Cadence
-from mp_msgs_py.lockstep import step_done, StepGate, StepMaster
+from mp_msgs_py.lockstep import parse_manifest, step_done, StepGate, StepMaster
 
 
 @pytest.mark.parametrize('dt,period', [(0.05, 0.1), (0.05, 1.0), (0.1, 0.3), (0.01, 0.07)])
@@ -158,3 +159,86 @@ def test_the_sim_renotices_only_until_the_chain_has_answered_once():
         assert not master.ready(now)
     assert node.sent == [0.0, 0.0, 0.05] and master.timeouts == 0
     assert master.ready(7.1) and master.timeouts == 1 and master.timed_out == [(0.05, [0, 1])]
+
+
+@pytest.mark.parametrize('counts', [{}, {'pursuer_0/odom': 1}, {'a': 3, 'b/c': 12, 'd': 0},
+                                    {f'pursuer_{i}/detections': i + 1 for i in range(20)}])
+def test_a_manifest_reads_back_what_was_written(counts):
+    notice = step_done(1.25, counts)
+    assert cv.time_from_msg(notice.stamp) == 1.25
+    assert parse_manifest(notice.frame_id) == {k: n for k, n in counts.items() if n > 0}
+
+
+@pytest.mark.parametrize('text', ['', 'map', 'a=', '=3', 'a=-1', 'a=1.5', 'a=x', 'a=9999999',
+                                  '  \t '])
+def test_a_notice_without_a_readable_manifest_asks_for_nothing(text):
+    assert parse_manifest(text) == {}
+    assert parse_manifest(text + ' b=2') == {'b': 2}
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('executor', EXECUTORS)
+def test_gate_waits_for_what_the_manifest_lists_and_passes_it_on(ros_context, executor):
+    """A notice overtaking its step's data (a cut link, resent writer by writer) waits.
+
+    The stage runs the step once every message its manifest lists for the topics the stage
+    reads has come, whenever that is; topics it does not read are not waited for. Its own
+    notice lists the upstream's messages and its own. A step whose messages never come is
+    run when a newer notice arrives (the sim gave up waiting), counted as incomplete.
+    """
+    upstream = Node('upstream', context=ros_context)
+    data = upstream.create_publisher(PointStamped, 'a', qos.SENSOR_STREAM)
+    notice = upstream.create_publisher(Header, 'up/step_done', qos.LOCKSTEP)
+    stage = Node('stage', context=ros_context)
+    taken: list[float] = []
+    seen_at_step: list[tuple[float, int]] = []
+    outputs: dict[str, int] = {'out': 0}
+
+    def on_step(t):
+        seen_at_step.append((t, len(taken)))
+        outputs['out'] += 2  # what the stage published in the step
+    gate = StepGate(stage, 'up/step_done', 'stage/step_done', on_step)
+    gate.count_outputs(outputs)
+    stage.create_subscription(PointStamped, 'a', gate.counted(
+        lambda m: taken.append(cv.time_from_msg(m.header.stamp)), 'a'), qos.SENSOR_STREAM)
+    done: list[Header] = []
+    upstream.create_subscription(Header, 'stage/step_done', done.append, qos.LOCKSTEP)
+    ex = executor(context=ros_context)
+    ex.add_node(upstream)
+    ex.add_node(stage)
+    assert spin_until(ex, lambda: data.get_subscription_count() and
+                      notice.get_subscription_count() and
+                      stage.count_subscribers('stage/step_done'), timeout=10.0)
+
+    # The first step is never held (a restarted node may have missed its data).
+    notice.publish(step_done(0.0, {'a': 1}))
+    assert spin_until(ex, lambda: done, timeout=5.0)
+    assert seen_at_step == [(0.0, 0)]
+
+    notice.publish(step_done(0.05, {'a': 2, 'unread': 5}))  # before its two messages
+    spin_until(ex, lambda: False, timeout=0.5)
+    data.publish(PointStamped(header=step_done(0.05)))
+    spin_until(ex, lambda: False, timeout=0.5)
+    assert len(seen_at_step) == 1, 'ran without the second message'
+    data.publish(PointStamped(header=step_done(0.05)))
+    assert spin_until(ex, lambda: len(done) == 2, timeout=5.0)
+    assert seen_at_step[1] == (0.05, 2)
+    assert parse_manifest(done[1].frame_id) == {'a': 2, 'unread': 5, 'out': 2}
+
+    # Its message never comes; the sim steps on: a later stamp runs it as it is.
+    notice.publish(step_done(0.1, {'a': 1}))
+    spin_until(ex, lambda: False, timeout=0.5)
+    assert len(done) == 2
+    data.publish(PointStamped(header=step_done(0.15)))
+    notice.publish(step_done(0.15, {'a': 1}))
+    assert spin_until(ex, lambda: len(done) == 4, timeout=5.0)
+    assert seen_at_step[2:] == [(0.1, 2), (pytest.approx(0.15), 3)]
+    # Its message never comes, nor stamped data: the next notice runs it as it is.
+    notice.publish(step_done(0.2, {'a': 1}))
+    spin_until(ex, lambda: False, timeout=0.5)
+    notice.publish(step_done(0.25))
+    assert spin_until(ex, lambda: len(done) == 6, timeout=5.0)
+    assert [t for t, _ in seen_at_step] == pytest.approx([0.0, 0.05, 0.1, 0.15, 0.2, 0.25])
+    assert gate.incomplete == 2 and gate.steps_run == 6
+    upstream.destroy_node()
+    stage.destroy_node()

@@ -10,11 +10,12 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from std_msgs.msg import Int32
+from std_msgs.msg import Header, Int32
 import yaml
 
 from mp_msgs_py import conversions as cv, names, qos
 from mp_msgs_py.domain import TrackEstimate, UnicycleState
+from mp_msgs_py.lockstep import step_done
 from mp_msgs_py.scenario import scenario_path
 from mp_pursuit.pursuit_node import PursuitNode
 from mp_sim.sim_node import SimNode
@@ -144,5 +145,42 @@ def test_running_free_a_new_plan_is_acted_on_at_once(ros_context):
     assert spin_until(ex, lambda: cmds, timeout=1.0), 'no command on the new plan'
     # Sent after the plan, and a move (with no plan the robot holds still: zero).
     assert cmds[0][0] > sent and (cmds[0][1], cmds[0][2]) != (0.0, 0.0)
+    pursuit.destroy_node()
+    probe.destroy_node()
+
+
+def test_in_lockstep_a_notice_that_overtakes_its_odometry_waits_for_it(ros_context):
+    """The planner's notice of a step may come before the sim's odometry of that step.
+
+    Between hosts, DDS resends what a cut link lost writer by writer, so the notice (the
+    planner's writer) can overtake the odometry (the sim's). The notice's manifest says
+    that one odometry message belongs to the step: the pursuit answers once it is there,
+    with a command for that odometry. Without the manifest it never answered (the step had
+    run on the old odometry, found it stale and said nothing): the run stalled until the
+    sim's lockstep timeout.
+    """
+    pursuit = PursuitNode(context=ros_context, namespace='pursuer_0', parameter_overrides=[
+        Parameter('scenario', value='paper_open'), Parameter('answer_odometry', value=True),
+        Parameter('wait_for_planner', value=True)])
+    probe, odom, plan, cmds, ex = plan_probe(ros_context, pursuit)
+    notice = probe.create_publisher(Header, names.PLANNER_STEP_DONE, qos.LOCKSTEP)
+    assert spin_until(ex, lambda: odom.get_subscription_count() and
+                      notice.get_subscription_count() and plan.get_subscription_count(),
+                      timeout=8.0)
+    state = UnicycleState(2.5, 2.5, math.pi / 2)
+    plan.publish(cv.path_to_msg(0.0, [(2.5, 4.0), (2.5, 6.0)]))
+    for k, t in enumerate((0.0, 0.05)):
+        odom.publish(cv.odometry_from_state(state, t, 'pursuer_0/base_link'))
+        notice.publish(step_done(t, {names.pursuer_topic(0, names.ODOM): 1}))
+        assert spin_until(ex, lambda k=k: len(cmds) > k, timeout=5.0), f'step {t}'
+    t = 0.1
+    notice.publish(step_done(t, {names.pursuer_topic(0, names.ODOM): 1}))
+    spin_until(ex, lambda: False, timeout=1.0)
+    assert len(cmds) == 2, 'answered a step before its odometry came'
+    sent = time.monotonic()
+    odom.publish(cv.odometry_from_state(state, t, 'pursuer_0/base_link'))
+    assert spin_until(ex, lambda: len(cmds) == 3, timeout=5.0), 'the step was never answered'
+    assert cmds[-1][0] > sent and cmds[-1][1] > 0.0  # on this odometry, following the plan
+    assert pursuit.gate.steps_run == 3 and pursuit.gate.incomplete == 0
     pursuit.destroy_node()
     probe.destroy_node()

@@ -11,10 +11,23 @@ guard condition) runs its events in the order they arrived, so there the look ag
 task queued behind every message that arrived before the notice (and before the look).
 The outcome is then the same whatever the processes' timing, which is what makes runs
 reproducible.
+
+That holds for messages already in this process's queues. Between hosts, a lost packet is
+resent by DDS per writer, each on its own heartbeat, so after a cut link a step's notice
+can overtake the data it follows (a pursuer's odometry coming after the planner's notice).
+So each notice also says what the chain published in the step: its ``frame_id`` is a
+*manifest*, ``topic=count`` pairs (run-relative topics, counts > 0, space-separated) of
+the messages every stage up to the notice's publisher put out in that step; each stage adds
+its own to what it got. A gate runs step ``t`` only once it has taken, on every topic it
+reads, as many messages as the manifest says (and, as before, none is still queued). A
+step whose messages never come (sent before this node was matched, or dropped) runs once a
+later step's notice or stamped data is there, that is once the sim gave up waiting (a
+lockstep timeout: the run is degraded anyway), with a warning; a node's first step is
+never held (a restarted node missed what was sent before it was matched).
 """
 
-from collections import deque
-from typing import Any, Callable, Optional
+from collections import Counter, deque
+from typing import Any, Callable, Mapping, Optional
 
 from rclpy.executors import Executor
 from rclpy.node import Node
@@ -33,22 +46,55 @@ class StepGate:
         self._node = node
         self._on_step = on_step
         self._after = after
-        self._steps: deque[float] = deque()
+        self._steps: deque[tuple[float, dict[str, int]]] = deque()
         self._taken = 0
         self._mark = 0
+        self._since: Counter = Counter()
+        """Messages taken by topic since the last step ran (only topics ``counted`` names)."""
+        self._reads: set[str] = set()
+        self._outputs: Optional[Mapping[str, int]] = None
+        self._last_done = Header()
+        self._waiting = False
         self.steps_run = 0
+        self.incomplete = 0
+        """Steps run without every message their manifest listed (a newer notice came)."""
         self._last: Optional[float] = None
         self._done_pub = node.create_publisher(Header, done, qos.LOCKSTEP) if done else None
         node.create_subscription(Header, upstream, self._on_upstream, qos.LOCKSTEP)
         # Made at the first look, once the executor is known (an EventsExecutor refuses one).
         self._guard = None
 
-    def counted(self, callback: Callable[[Any], None]) -> Callable[[Any], None]:
-        """Wrap a subscription callback whose messages a step must have taken before it runs."""
-        def take(msg: Any) -> None:
+    def counted(self, callback: Callable[[Any], None],
+                topic: Optional[str] = None) -> Callable[[Any], None]:
+        """Wrap a subscription callback whose messages a step must have taken before it runs.
+
+        With ``topic`` (run-relative, as in the manifests), a step also waits for as many
+        messages of it as its notice's manifest lists.
+        """
+        if topic is None:
+            def take(msg: Any) -> None:
+                self._taken += 1
+                callback(msg)
+            return take
+        self._reads.add(topic)
+
+        def take_counted(msg: Any) -> None:
             self._taken += 1
+            stamp = getattr(getattr(msg, 'header', None), 'stamp', None)
+            if stamp is not None and self._steps:
+                self._overtaken(cv.time_from_msg(stamp))
+                if self._steps:
+                    self._arm()
+            self._since[topic] += 1
             callback(msg)
-        return take
+            if self._waiting:
+                self._waiting = False
+                self._arm()  # the step waits for its manifest: this may be what it lacked
+        return take_counted
+
+    def count_outputs(self, published: Mapping[str, int]) -> None:
+        """Add to this stage's notices what it published: ``published`` counts by topic."""
+        self._outputs = published
 
     def _on_upstream(self, msg: Header) -> None:
         self._taken += 1
@@ -57,14 +103,15 @@ class StepGate:
             # A repeated notice (the sim repeats one nobody answered: a stage further down
             # may have missed ours while still discovering us). Pass it on; never rerun.
             if self._done_pub is not None:
-                self._done_pub.publish(step_done(t))
+                self._done_pub.publish(self._last_done)
             return
-        if t in self._steps:
+        if any(t == s for s, _ in self._steps):
             return
         if self._last is not None and t < self._last:
             self._last = None  # time went back: a new run (the sim restarted)
             self._steps.clear()
-        self._steps.append(t)
+            self._since.clear()
+        self._steps.append((t, parse_manifest(msg.frame_id)))
         self._arm()
 
     def _arm(self) -> None:
@@ -77,32 +124,90 @@ class StepGate:
             self._guard = self._node.create_guard_condition(self._on_guard)
         self._guard.trigger()
 
+    def _overtaken(self, stamp: float) -> None:
+        """Run, as they are, the waiting steps before ``stamp``: a later step's data is here.
+
+        Only after the sim stepped on without every answer (the run is degraded): what the
+        waiting step lacks is lost (sent before this node was matched, or dropped), and this
+        message and the ones after it belong to later steps.
+        """
+        while self._steps and self._steps[0][0] < stamp - 1e-9:
+            self._run_head(self.missing(self._steps[0][1]), "a later step's data came")
+
+    def missing(self, manifest: Mapping[str, int]) -> dict[str, int]:
+        """Return how many messages of each topic it reads ``manifest`` lists and it lacks."""
+        return {topic: n - self._since[topic] for topic, n in manifest.items()
+                if topic in self._reads and self._since[topic] < n}
+
     def _on_guard(self) -> None:
         if not self._steps:
             return
         if self._taken != self._mark:
             self._arm()  # messages were still coming in: look again after one more wait
             return
-        t = self._steps.popleft()
-        self._last = t
-        self._on_step(t)
-        self.steps_run += 1
-        if self._done_pub is not None:
-            self._done_pub.publish(step_done(t))
-        if self._after is not None:
-            self._after(t)
+        # The first step after a start may lack what was sent before this node was matched
+        # (a restarted node): never waited for.
+        lacking = self.missing(self._steps[0][1]) if self.steps_run else {}
+        if lacking and len(self._steps) == 1:
+            self._waiting = True  # the next message taken on a counted topic looks again
+            return
+        self._run_head(lacking, 'a newer notice came')
         if self._steps:
             self._arm()
 
+    def _run_head(self, lacking: Mapping[str, int], why: str) -> None:
+        t, manifest = self._steps.popleft()
+        self._waiting = False
+        if lacking:
+            self.incomplete += 1
+            self._node.get_logger().warn(
+                f'step t={t:.2f} s run without {sum(lacking.values())} of its messages ('
+                + ', '.join(f'{topic} {n}' for topic, n in sorted(lacking.items()))
+                + f'): {why} ({self.incomplete} such steps so far)',
+                throttle_duration_sec=5.0)
+        self._last = t
+        start = dict(self._outputs) if self._outputs is not None else {}
+        self._on_step(t)
+        self._since.clear()
+        self.steps_run += 1
+        if self._done_pub is not None:
+            counts = Counter(manifest)
+            if self._outputs is not None:
+                counts.update({topic: n - start.get(topic, 0)
+                               for topic, n in self._outputs.items()})
+            self._last_done = step_done(t, counts)
+            self._done_pub.publish(self._last_done)
+        if self._after is not None:
+            self._after(t)
 
-def counted_by(gate: Optional[StepGate]) -> Callable[[Callable], Callable]:
+
+def counted_by(gate: Optional[StepGate]) -> Callable[..., Callable]:
     """Return ``gate.counted``, or no wrapping at all when the node runs free (no gate)."""
-    return gate.counted if gate is not None else (lambda callback: callback)
+    return gate.counted if gate is not None else (lambda callback, topic=None: callback)
 
 
-def step_done(t: float) -> Header:
-    """Return the notice that step ``t`` is finished."""
-    return Header(stamp=cv.time_to_msg(t))
+def step_done(t: float, published: Optional[Mapping[str, int]] = None) -> Header:
+    """Return the notice that step ``t`` is finished, with the manifest of ``published``."""
+    return Header(stamp=cv.time_to_msg(t), frame_id=manifest_text(published or {}))
+
+
+def manifest_text(published: Mapping[str, int]) -> str:
+    """Return the manifest of ``published`` (counts by topic): ``topic=count`` pairs."""
+    return ' '.join(f'{topic}={n}' for topic, n in sorted(published.items()) if n > 0)
+
+
+def parse_manifest(text: str) -> dict[str, int]:
+    """Return the counts by topic of a manifest; a word that is not ``topic=count`` is none.
+
+    A notice from elsewhere (``ros2 topic pub``, an older node) carries no manifest or an
+    unreadable one: the gate then waits for nothing more than the queued messages.
+    """
+    counts: dict[str, int] = {}
+    for word in text.split():
+        topic, sep, n = word.rpartition('=')
+        if sep and topic and n.isdigit() and len(n) <= 6:
+            counts[topic] = counts.get(topic, 0) + int(n)
+    return counts
 
 
 class StepMaster:
@@ -132,13 +237,23 @@ class StepMaster:
         self._since = 0.0
         self._noticed = 0.0
         self._t = 0.0
+        self._notice = Header()
         self.discovered = False
         """Whether some step was answered by every answerer (renotices stop then)."""
 
-    def notify(self, t: float, now: float) -> None:
-        """Publish that step ``t`` is finished (the chain starts from it)."""
+    def notify(self, t: float, now: float,
+               published: Optional[Mapping[str, int]] = None) -> None:
+        """Publish that step ``t`` is finished (the chain starts from it).
+
+        ``published``: what the sim published in the step, counts by topic (the manifest).
+        """
         self._t, self._noticed = t, now
-        self.publisher.publish(step_done(t))
+        self._notice = step_done(t, published)
+        self.publisher.publish(self._notice)
+
+    def _renotify(self, now: float) -> None:
+        self._noticed = now
+        self.publisher.publish(self._notice)
 
     def begin(self, answerers: set[int], now: float) -> None:
         """Wait for an answer from each of ``answerers`` to the step just notified."""
@@ -159,7 +274,7 @@ class StepMaster:
             return True
         if now - self._since < self.timeout:
             if not self.discovered and now - self._noticed > self.renotice:
-                self.notify(self._t, now)
+                self._renotify(now)
             return False
         self.timeouts += 1
         self.late = sorted(self.awaiting)

@@ -10,7 +10,8 @@ carry the same values by construction. Topic names are relative to the run's nam
 with :func:`mp_msgs_py.names.system_topic`.
 """
 
-from dataclasses import dataclass
+from collections import Counter
+from dataclasses import dataclass, field
 from functools import partial
 from typing import Any, Callable, Optional, Protocol
 
@@ -42,14 +43,16 @@ class Ports(Protocol):
         """Run the stage at ``t`` on the inputs taken so far; return what to publish."""
 
 
-def connect(node: Any, ports: Ports, counted: Callable[[Callable], Callable] = lambda cb: cb,
+def connect(node: Any, ports: Ports,
+            counted: Callable[..., Callable] = lambda callback, topic=None: callback,
             resolve: Callable[[str], str] = lambda topic: topic,
             on_taken: Optional[Callable[[str], None]] = None) -> 'Connection':
     """Create ``node``'s subscriptions and publishers for ``ports``.
 
-    Every subscription hands its messages to ``ports.take`` (wrapped by ``counted``, the
-    lockstep gate's count of taken messages), then calls ``on_taken(topic)``; ``resolve``
-    maps a run-relative topic to the name the node uses (a node in a pursuer's namespace).
+    Every subscription hands its messages to ``ports.take`` (wrapped by ``counted(callback,
+    topic)``, the lockstep gate's count of taken messages), then calls ``on_taken(topic)``;
+    ``resolve`` maps a run-relative topic to the name the node uses (a node in a pursuer's
+    namespace).
     A message the ports refused (their ``refused``, :class:`mp_msgs_py.validation.Refusals`)
     is logged as a warning with the count so far, at most once a second.
     """
@@ -66,7 +69,8 @@ def connect(node: Any, ports: Ports, counted: Callable[[Callable], Callable] = l
 
     return Connection(
         {topic.name: node.create_subscription(topic.msg_type, resolve(topic.name),
-                                              counted(partial(take, topic.name)), topic.qos)
+                                              counted(partial(take, topic.name), topic.name),
+                                              topic.qos)
          for topic in ports.subscriptions},
         {topic.name: node.create_publisher(topic.msg_type, resolve(topic.name), topic.qos)
          for topic in ports.publications})
@@ -78,8 +82,11 @@ class Connection:
 
     subscriptions: dict[str, Any]
     publishers: dict[str, Any]
+    published: Counter = field(default_factory=Counter)
+    """Messages published so far, by topic (what a lockstep notice's manifest lists)."""
 
     def publish(self, box: Outbox) -> None:
         """Publish every message of ``box`` on its topic's publisher, in order."""
         for topic, msg in box:
             self.publishers[topic].publish(msg)
+            self.published[topic] += 1

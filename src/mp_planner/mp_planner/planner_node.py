@@ -61,6 +61,8 @@ class PlannerNode(Node):
         # (the stage says) goes out now, not at the next tick.
         self._io = connect(self, self.ports, counted_by(self.gate),
                            on_taken=self._on_taken if self.gate is None else None)
+        if self.gate is not None:
+            self.gate.count_outputs(self._io.published)
         self._marker_pub = self.create_publisher(MarkerArray, names.PLAN_MARKERS,
                                                  qos.SENSOR_STREAM)
         if self.gate is None:

@@ -10,6 +10,7 @@ lockstep chain. When it records (``wait_for_subscribers``) it keeps within a few
 the recorder's progress.
 """
 
+from collections import Counter
 from dataclasses import dataclass
 import json
 import os
@@ -306,7 +307,7 @@ class SimNode(Node):
             log.info(f'target_{tid} entered S at t={t:.2f} s')
         # Last of the step's state (the lockstep chain starts here); the markers, which no
         # stage reads, while the chain runs.
-        self.master.notify(t, self._now())
+        self.master.notify(t, self._now(), Counter(topic for topic, _ in box))
         if self.cfg.lockstep:
             self.master.begin(self._controllers(), self._now())
         rate = self.cfg.marker_rate

@@ -76,6 +76,8 @@ class TrackerNode(Node):
         on_arrival = self.gate is None and self.cfg.arrival_settle > 0.0
         self._io = connect(self, self.ports, counted_by(self.gate),
                            on_taken=self._on_detection if on_arrival else None)
+        if self.gate is not None:
+            self.gate.count_outputs(self._io.published)
         self._marker_pub = self.create_publisher(MarkerArray, names.TRACK_MARKERS,
                                                  qos.SENSOR_STREAM)
         if self.gate is None:
