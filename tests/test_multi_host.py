@@ -11,9 +11,12 @@ The run is in lockstep, so a cut link stalls the chain: the sim waits for the pu
 answers and takes no step, so the robots stop where they are (the simulated world is
 frozen; ``lockstep_timeout`` is set beyond the cut, so that the sim never steps without
 the answers). After the link is back, DDS resends what was lost (every topic is
-reliable) and the run goes on. Watched from host A (a probe on ``/clock``) and read from
-the bag: no step while the link was down, steps again after, and the same run as the
-in-process runner's (both targets captured, the same trajectories).
+reliable), writer by writer, so a step's notice may come before its data: the notice's
+manifest makes each stage wait for that data (a pursuit once answered a notice that
+overtook its odometry with nothing, and the run stalled), and the run goes on. Watched
+from host A (a probe on ``/clock``) and read from the bag: no step while the link was
+down, steps again after, and the same run as the in-process runner's (both targets
+captured, the same trajectories).
 
 Lockstep, not free run: a lockstep run does not depend on timing, so the run after the cut
 can be checked against the in-process runner to the last bit. A free run depends on the

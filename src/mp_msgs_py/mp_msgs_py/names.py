@@ -34,9 +34,10 @@ PLANNER_STATUS = 'planner/status'
 """diagnostic_msgs/DiagnosticArray stamped with the decision's sim time: every pursuer's mode
 and target, one status per pursuer, at every replan (and at the start)."""
 
-# Lockstep (std_msgs/Header, stamp = the step's sim time): each stage says it has finished a
-# step, after everything it published for it. The chain is sim -> tracker -> planner ->
-# pursuit, whose cmd_vel answers close the loop.
+# Lockstep (std_msgs/Header, stamp = the step's sim time, frame_id = the manifest of what the
+# chain published in the step, mp_msgs_py.lockstep): each stage says it has finished a step,
+# after everything it published for it. The chain is sim -> tracker -> planner -> pursuit,
+# whose cmd_vel answers close the loop.
 SIM_STEP_DONE = 'sim/step_done'
 TRACKER_STEP_DONE = 'tracker/step_done'
 PLANNER_STEP_DONE = 'planner/step_done'
