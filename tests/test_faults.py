@@ -89,7 +89,11 @@ def test_sigkill_of_the_launcher_takes_every_node_with_it(tmp_path, ros_domain):
         t0 = time.monotonic()
         wait_for(lambda: not any(running(p) for p in pids.values()), 30,
                  f'the nodes to stop: {[n for n, p in pids.items() if running(p)]}')
-        print(f'every node gone {time.monotonic() - t0:.1f} s after the SIGKILL')
+        took = time.monotonic() - t0
+        print(f'every node gone {took:.1f} s after the SIGKILL')
+        # A node still running ORPHAN_GRACE after SIGTERM wrote where it was stuck.
+        stuck = '\n'.join(f.read_text() for f in (tmp_path / 'ros_log').glob('*_stuck.txt'))
+        assert not stuck and took < 20.0, f'{took:.1f} s to stop; stuck:\n{stuck}'
         for name in NODES:
             lines = (out / 'logs' / f'{name}.log').read_text().splitlines()
             assert lines, f'{name}.log is empty'

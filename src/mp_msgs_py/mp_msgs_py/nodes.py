@@ -10,7 +10,9 @@ launcher ends (:func:`die_with_launcher`).
 
 import ast
 import ctypes
+import faulthandler
 import os
+from pathlib import Path
 import re
 import signal
 import sys
@@ -236,10 +238,31 @@ def die_with_launcher(poll: float = 0.2) -> bool:
             time.sleep(poll)
         os.kill(os.getpid(), signal.SIGTERM)
         time.sleep(ORPHAN_GRACE)
+        _dump_stuck()
         os._exit(1)
 
     threading.Thread(target=watch, name='die_with_launcher', daemon=True).start()
     return True
+
+
+def _dump_stuck() -> Optional[Path]:
+    """Write where every thread is to ``<ROS log dir>/<program>_<pid>_stuck.txt``.
+
+    An orphan still running after :data:`ORPHAN_GRACE` has no one to tell (its output went
+    to the dead launcher): the file says where SIGTERM did not get through.
+    """
+    try:
+        folder = Path(rclpy.logging.get_logging_directory())
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f'{Path(sys.argv[0]).stem}_{os.getpid()}_stuck.txt'
+        with open(path, 'w') as f:
+            f.write(f'{" ".join(sys.argv)}: still running {ORPHAN_GRACE:g} s after SIGTERM '
+                    '(its launcher died); every thread:\n')
+            f.flush()
+            faulthandler.dump_traceback(f, all_threads=True)
+        return path
+    except Exception:  # noqa: BLE001 (exiting anyway: nothing else to do with it)
+        return None
 
 
 def _alive(pid: int) -> bool:
