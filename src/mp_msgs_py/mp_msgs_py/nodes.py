@@ -72,7 +72,9 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
     the count stops growing for ``DRAIN_QUIET`` wall seconds (at most ``DRAIN_LIMIT``), so
     that a recorder stopped right after the last publisher loses nothing.
     """
-    stop = threading.Event()
+    # A flag, not a threading.Event: a second SIGTERM (the kernel's, then the watcher's)
+    # may run the handler inside the first one, and Event.set takes a lock it would hold.
+    stop = [False]
     die_with_launcher()
     # rcl logs its own line about arguments it cannot parse; the one line below says it.
     rcl_level = rclpy.logging.get_logger_level('rcl')
@@ -96,15 +98,15 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
     executor = EventsExecutor()
     if drain is not None:
         for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
+            signal.signal(sig, lambda *_: stop.__setitem__(0, True))
     node = None
     try:
         node = make()
         executor.add_node(node)
         # Never EventsExecutor.spin(): in rclpy 7.1.5 it stops taking messages.
-        while rclpy.ok() and not stop.is_set() and not (done is not None and done(node)):
+        while rclpy.ok() and not stop[0] and not (done is not None and done(node)):
             executor.spin_once(timeout_sec=0.1)
-        if drain is not None and stop.is_set():
+        if drain is not None and stop[0]:
             _drain(executor, lambda: drain(node))
     except USER_ERRORS as exc:
         print(f'{name}: error: {user_error(exc)}', file=sys.stderr)
