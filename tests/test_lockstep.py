@@ -240,5 +240,6 @@ def test_gate_waits_for_what_the_manifest_lists_and_passes_it_on(ros_context, ex
     assert spin_until(ex, lambda: len(done) == 6, timeout=5.0)
     assert [t for t, _ in seen_at_step] == pytest.approx([0.0, 0.05, 0.1, 0.15, 0.2, 0.25])
     assert gate.incomplete == 2 and gate.steps_run == 6
+    assert gate.waited == 1  # 0.05, whose data came after its notice
     upstream.destroy_node()
     stage.destroy_node()

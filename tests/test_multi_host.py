@@ -273,8 +273,10 @@ def test_in_lockstep_a_cut_link_stalls_the_run_which_resumes_and_completes(hosts
     after = seen[seen[:, 0] > restored]
     assert after[-1, 1] == pytest.approx(DURATION)
     resumed = after[after[:, 1] > settled + 1e-9, 0].min() - restored
+    waited = [line for line in r.text.splitlines() if 'after its notice for' in line]
     print(f'sim time at the cut {at_cut:.2f} s, stalled at {settled:.2f} s for the '
-          f'{CUT_FOR:g} s cut; first step {resumed:.2f} s after the link was back')
+          f'{CUT_FOR:g} s cut; first step {resumed:.2f} s after the link was back; '
+          f'{len(waited)} steps waited for data resent after their notice', *waited, sep='\n')
 
     run = load_run(out_a / 'bag')
     # The robots were moving (driving or turning) before the cut: the stall stopped them.

@@ -182,5 +182,6 @@ def test_in_lockstep_a_notice_that_overtakes_its_odometry_waits_for_it(ros_conte
     assert spin_until(ex, lambda: len(cmds) == 3, timeout=5.0), 'the step was never answered'
     assert cmds[-1][0] > sent and cmds[-1][1] > 0.0  # on this odometry, following the plan
     assert pursuit.gate.steps_run == 3 and pursuit.gate.incomplete == 0
+    assert pursuit.gate.waited == 1
     pursuit.destroy_node()
     probe.destroy_node()

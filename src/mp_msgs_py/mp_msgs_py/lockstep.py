@@ -27,6 +27,7 @@ never held (a restarted node missed what was sent before it was matched).
 """
 
 from collections import Counter, deque
+import time
 from typing import Any, Callable, Mapping, Optional
 
 from rclpy.executors import Executor
@@ -58,6 +59,9 @@ class StepGate:
         self.steps_run = 0
         self.incomplete = 0
         """Steps run without every message their manifest listed (a newer notice came)."""
+        self.waited = 0
+        """Steps whose data came after their notice (resent between hosts) and waited for it."""
+        self._held: Optional[tuple[float, dict[str, int]]] = None
         self._last: Optional[float] = None
         self._done_pub = node.create_publisher(Header, done, qos.LOCKSTEP) if done else None
         node.create_subscription(Header, upstream, self._on_upstream, qos.LOCKSTEP)
@@ -149,8 +153,18 @@ class StepGate:
         # (a restarted node): never waited for.
         lacking = self.missing(self._steps[0][1]) if self.steps_run else {}
         if lacking and len(self._steps) == 1:
+            if self._held is None:
+                self._held = (time.monotonic(), lacking)
             self._waiting = True  # the next message taken on a counted topic looks again
             return
+        if self._held is not None and not lacking:
+            since, what = self._held
+            self.waited += 1
+            self._node.get_logger().info(
+                f'step t={self._steps[0][0]:.2f} s waited {time.monotonic() - since:.2f} s '
+                'after its notice for ' + ', '.join(f'{topic} {n}' for topic, n in
+                                                   sorted(what.items()))
+                + f' ({self.waited} such steps so far)', throttle_duration_sec=1.0)
         self._run_head(lacking, 'a newer notice came')
         if self._steps:
             self._arm()
@@ -158,6 +172,7 @@ class StepGate:
     def _run_head(self, lacking: Mapping[str, int], why: str) -> None:
         t, manifest = self._steps.popleft()
         self._waiting = False
+        self._held = None
         if lacking:
             self.incomplete += 1
             self._node.get_logger().warn(
