@@ -15,7 +15,9 @@ Links carry the shared ``segment``, its ``length`` and ``midpoint``, and the ``d
 between the two centroids.
 """
 
+from bisect import bisect_left, bisect_right
 from dataclasses import dataclass, field
+import threading
 from typing import Optional, Sequence
 
 import networkx as nx
@@ -23,7 +25,6 @@ import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
 from shapely.geometry.base import BaseGeometry
-from shapely.geometry.polygon import orient
 from shapely.ops import polygonize
 
 from mp_planner.cspace import polygons
@@ -60,56 +61,14 @@ class Decomposition:
         return int(near[0]) if len(near) else None
 
 
-class _Edges:
-    """Non-vertical edges of the arrangement: endpoints (x1 < x2) and the faces around."""
-
-    def __init__(self):
-        self.index: dict = {}
-        self.x1: list[float] = []
-        self.y1: list[float] = []
-        self.x2: list[float] = []
-        self.y2: list[float] = []
-        self.above: list[int] = []
-        self.below: list[int] = []
-
-    def add(self, p: tuple, q: tuple, face: int) -> None:
-        left, right = (p, q) if p[0] < q[0] else (q, p)
-        key = (left, right)
-        e = self.index.get(key)
-        if e is None:
-            e = self.index[key] = len(self.x1)
-            self.x1.append(left[0])
-            self.y1.append(left[1])
-            self.x2.append(right[0])
-            self.y2.append(right[1])
-            self.above.append(-1)
-            self.below.append(-1)
-        # Rings are oriented with the face on their left: rightward means face above.
-        if q[0] > p[0]:
-            self.above[e] = face
-        else:
-            self.below[e] = face
-
-    def y_at(self, e: int, x: float) -> float:
-        if x == self.x1[e]:
-            return self.y1[e]
-        if x == self.x2[e]:
-            return self.y2[e]
-        return self.y1[e] + (self.y2[e] - self.y1[e]) * (x - self.x1[e]) / (
-            self.x2[e] - self.x1[e])
-
-    def slope(self, e: int) -> float:
-        return (self.y2[e] - self.y1[e]) / (self.x2[e] - self.x1[e])
-
-
 def grid_size(geom: BaseGeometry) -> float:
     """Return the precision grid of the arrangement: 1e-10 of the extent (1 nm at 10 m)."""
     minx, miny, maxx, maxy = geom.bounds if not geom.is_empty else (0.0, 0.0, 1.0, 1.0)
     return 1e-10 * max(1.0, maxx - minx, maxy - miny)
 
 
-def _faces(free: BaseGeometry, regions: Sequence[BaseGeometry],
-           grid: float) -> list[tuple[Polygon, frozenset]]:
+def _faces(free: BaseGeometry, regions: Sequence[BaseGeometry], grid: float,
+           free_boundary: BaseGeometry) -> list[tuple[Polygon, frozenset]]:
     """Return the faces of the arrangement of ``free`` and ``regions``, with their labels.
 
     Boundaries that run along each other (a C-target clipped to the free space follows the
@@ -119,23 +78,39 @@ def _faces(free: BaseGeometry, regions: Sequence[BaseGeometry],
     regions = [r for r in regions if not r.is_empty]
     if not regions:
         return [(p, frozenset()) for p in polygons(free)]
-    lines = shapely.union_all([free.boundary, *[r.boundary for r in regions]],
-                              grid_size=grid)
-    out = []
-    prepared = [shapely.prepared.prep(r) for r in regions]
-    free_p = shapely.prepared.prep(free)
-    slivers = []
-    for face in polygonize(lines):
-        if face.area <= 0.0:
+    shapes = _array(regions)
+    lines = shapely.union_all([free_boundary, *shapely.boundary(shapes)], grid_size=grid)
+    found = list(polygonize(lines))
+    if not found:
+        return _merge_slivers([], [], grid)
+    every = _array(found)
+    areas = shapely.area(every).tolist()
+    lengths = shapely.length(every).tolist()
+    slivers, kept = [], []
+    for i, (area, length) in enumerate(zip(areas, lengths)):
+        if area <= 0.0:
             continue
-        if face.area < SLIVER_WIDTH * grid * face.length:
-            slivers.append(face)
-            continue
-        inside = face.representative_point()
-        if not free_p.contains(inside):
-            continue
-        out.append((face, frozenset(j for j, r in enumerate(prepared) if r.contains(inside))))
+        if area < SLIVER_WIDTH * grid * length:
+            slivers.append(found[i])
+        else:
+            kept.append(i)
+    # One vectorised point-on-surface and one containment matrix instead of a prepared
+    # predicate per face and region: the same GEOS calls, without a Python round trip each.
+    inside = shapely.point_on_surface(every[kept])
+    shapely.prepare(free)
+    shapely.prepare(shapes)
+    in_free = shapely.contains(free, inside).tolist()
+    within = shapely.contains(shapes[:, None], inside[None, :]).T.tolist()
+    out = [(found[i], frozenset(j for j, hit in enumerate(row) if hit))
+           for i, ok, row in zip(kept, in_free, within) if ok]
     return _merge_slivers(out, slivers, grid)
+
+
+def _array(geoms: Sequence[BaseGeometry]) -> np.ndarray:
+    """Return ``geoms`` as a 1-d object array (numpy would look inside some geometries)."""
+    out = np.empty(len(geoms), dtype=object)
+    out[:] = list(geoms)
+    return out
 
 
 SLIVER_WIDTH = 10.0
@@ -167,6 +142,31 @@ def _merge_slivers(faces: list, slivers: list, grid: float) -> list:
     return faces
 
 
+_SNAPPED: dict = {}
+"""Recent inputs ``free`` (by identity, the object kept so its id is not reused) -> the
+snapped free space and what depends on it alone; the planner decomposes one free space
+for every radius and hypothesis set, and shapely geometries are immutable."""
+_SNAPPED_SIZE = 4
+_SNAPPED_LOCK = threading.Lock()
+
+
+def _snapped(free: BaseGeometry) -> tuple:
+    """Return ``(grid, snapped free, its boundary, eps)`` of ``free``, cached."""
+    hit = _SNAPPED.get(id(free))
+    if hit is not None and hit[0] is free:
+        return hit[1]
+    grid = grid_size(free)
+    snapped = shapely.set_precision(free, grid)
+    minx, miny, maxx, maxy = snapped.bounds if not snapped.is_empty else (0, 0, 1, 1)
+    eps = 1e-9 * max(1.0, maxx - minx, maxy - miny)
+    value = (grid, snapped, snapped.boundary, eps)
+    with _SNAPPED_LOCK:
+        while len(_SNAPPED) >= _SNAPPED_SIZE:
+            del _SNAPPED[next(iter(_SNAPPED))]
+        _SNAPPED[id(free)] = (free, value)
+    return value
+
+
 def decompose(free: BaseGeometry, regions: Sequence[BaseGeometry] = ()) -> Decomposition:
     """Decompose ``free`` into convex cells, cut also along the boundaries of ``regions``.
 
@@ -176,147 +176,219 @@ def decompose(free: BaseGeometry, regions: Sequence[BaseGeometry] = ()) -> Decom
     partition ``free`` up to ``SLIVER_WIDTH`` grid steps along its boundaries;
     ``Decomposition.free`` is the region they partition exactly.
     """
-    grid = grid_size(free)
-    free = shapely.set_precision(free, grid)
-    regions = [shapely.set_precision(r, grid) for r in regions]
-    faces = _faces(free, regions, grid)
-    edges = _Edges()
+    grid, free, free_boundary, eps = _snapped(free)
+    regions = list(regions)
+    regions = list(shapely.set_precision(_array(regions), grid)) if regions else []
+    faces = _faces(free, regions, grid, free_boundary)
+    # Edges of the arrangement (non-vertical), numbered in the order the faces' rings first
+    # meet them: endpoints (x1 < x2), slope and the faces above and below, as plain lists.
+    index: dict = {}
+    x1s: list = []
+    y1s: list = []
+    x2s: list = []
+    y2s: list = []
+    above: list = []
+    below: list = []
+    vertex_ys: dict[float, set] = {}
+    if faces:
+        oriented = shapely.orient_polygons(_array([f for f, _ in faces]), exterior_cw=False)
+        rings, ring_face = shapely.get_rings(oriented, return_index=True)
+        xy, ring_of = shapely.get_coordinates(rings, return_index=True)
+        cx, cy = xy[:, 0].tolist(), xy[:, 1].tolist()
+        face_of = ring_face[ring_of].tolist()
+        same_ring = (ring_of[1:] == ring_of[:-1]).tolist()
+        for i, linked in enumerate(same_ring):
+            if not linked:
+                continue
+            px, py, qx, qy = cx[i], cy[i], cx[i + 1], cy[i + 1]
+            vertex_ys.setdefault(px, set()).add(py)
+            if px == qx:
+                continue
+            if px < qx:
+                key = ((px, py), (qx, qy))
+            else:
+                key = ((qx, qy), (px, py))
+            e = index.get(key)
+            if e is None:
+                e = index[key] = len(x1s)
+                (lx, ly), (rx, ry) = key
+                x1s.append(lx)
+                y1s.append(ly)
+                x2s.append(rx)
+                y2s.append(ry)
+                above.append(-1)
+                below.append(-1)
+            # Rings are oriented with the face on their left: rightward means face above.
+            if qx > px:
+                above[e] = face_of[i]
+            else:
+                below[e] = face_of[i]
+    dys = [b - a for a, b in zip(y1s, y2s)]
+    dxs = [b - a for a, b in zip(x1s, x2s)]
+    slopes = [dy / dx for dy, dx in zip(dys, dxs)]
     starts: dict[float, list[int]] = {}
     ends: dict[float, list[int]] = {}
-    vertex_ys: dict[float, set] = {}
-    for f, (face, _) in enumerate(faces):
-        face = orient(face, 1.0)
-        for ring in [face.exterior, *face.interiors]:
-            pts = [tuple(map(float, c)) for c in ring.coords]
-            for p, q in zip(pts, pts[1:]):
-                vertex_ys.setdefault(p[0], set()).add(p[1])
-                if p[0] != q[0]:
-                    edges.add(p, q, f)
-    for e in range(len(edges.x1)):
-        starts.setdefault(edges.x1[e], []).append(e)
-        ends.setdefault(edges.x2[e], []).append(e)
-    minx, miny, maxx, maxy = free.bounds if not free.is_empty else (0, 0, 1, 1)
-    eps = 1e-9 * max(1.0, maxx - minx, maxy - miny)
+    for e in range(len(x1s)):
+        starts.setdefault(x1s[e], []).append(e)
+        ends.setdefault(x2s[e], []).append(e)
+
+    def y_at(e: int, x: float) -> float:
+        if x == x1s[e]:
+            return y1s[e]
+        if x == x2s[e]:
+            return y2s[e]
+        return y1s[e] + dys[e] * (x - x1s[e]) / dxs[e]
 
     active: list[int] = []
-    # Bottom edge -> (top edge, x_left, vertical sides shared with cells closed before).
-    open_cells: dict[int, tuple[int, float, list]] = {}
-    rings: list[list[tuple[float, float]]] = []
+    # Bottom edge -> (top edge, x_left, y of the bottom and top there, vertical sides shared
+    # with cells closed before).
+    open_cells: dict[int, tuple] = {}
+    flat: list[float] = []  # the cells' ring coordinates, x and y in turn
+    sizes: list[int] = []
     bounds: list[tuple[int, int, float, float]] = []  # (bottom, top, x_left, x_right)
-    graph = nx.Graph()
+    links: list[tuple] = []  # (cell, cell, p, q) in the order the graph takes them
 
-    def span(x: float, y: float) -> range:
-        """Return the intervals (k: between active[k] and active[k+1]) that touch y at x."""
-        lo, hi = 0, len(active)
-        while lo < hi:  # first k with y_at(active[k]) >= y - eps
-            mid = (lo + hi) // 2
-            if edges.y_at(active[mid], x) < y - eps:
-                lo = mid + 1
-            else:
-                hi = mid
-        first = lo
-        hi = len(active)
-        while lo < hi:  # first k with y_at(active[k]) > y + eps
-            mid = (lo + hi) // 2
-            if edges.y_at(active[mid], x) <= y + eps:
-                lo = mid + 1
-            else:
-                hi = mid
-        return range(max(first - 1, 0), min(lo, len(active) - 1))
+    def touched(ya: list, ys: list) -> list:
+        """Return the intervals (k: between active[k] and active[k+1]) that touch ys at x.
+
+        ``ya`` is the active edges' y at x (computed once per x: a probe is a list lookup,
+        not a y_at call). bisect probes in the order of the plain loop on ``(lo + hi) // 2``, so
+        a list out of order by rounding still gives the same intervals.
+        """
+        top = len(ya) - 1
+        if len(ys) == 1:  # the common case: one range, already sorted
+            y = ys[0]
+            first = bisect_left(ya, y - eps)
+            last = bisect_right(ya, y + eps, first)
+            return range(first - 1 if first > 0 else 0, last if last < top else top)
+        out = set()
+        for y in ys:
+            first = bisect_left(ya, y - eps)
+            last = bisect_right(ya, y + eps, first)
+            out.update(range(max(first - 1, 0), min(last, top)))
+        return sorted(out)
 
     for x in sorted(vertex_ys):
         ys = sorted(vertex_ys[x])
-        touched = sorted({k for y in ys for k in span(x, y)})
+        ya = [y1s[e] if x == x1s[e] else y2s[e] if x == x2s[e] else
+              y1s[e] + dys[e] * (x - x1s[e]) / dxs[e] for e in active]
         closed = []
-        for k in touched:
+        for k in touched(ya, ys):
             b = active[k]
             if b in open_cells:
-                t, x_left, sides = open_cells.pop(b)
-                cid = _emit(rings, bounds, edges, b, t, x_left, x)
-                if cid is not None:
-                    closed.append((edges.y_at(b, x), edges.y_at(t, x), cid))
-                    for other, p, q in sides:
-                        _add_link(graph, cid, other, p, q)
-        for e in ends.get(x, ()):
-            k = _find(active, edges, e, x, eps)
-            del active[k]
-        for e in sorted(starts.get(x, ()), key=lambda e: (edges.y1[e], edges.slope(e))):
-            key = (edges.y1[e], edges.slope(e))
-            lo, hi = 0, len(active)
-            while lo < hi:
-                mid = (lo + hi) // 2
-                m = active[mid]
-                if (edges.y_at(m, x), edges.slope(m)) < key:
-                    lo = mid + 1
+                t, x_left, yb0, yt0, sides = open_cells.pop(b)
+                if x <= x_left:
+                    continue
+                yb1, yt1 = ya[k], y_at(t, x)
+                if yt0 - yb0 + yt1 - yb1 <= 0.0:
+                    continue  # a sliver between edges that meet at both ends: no area
+                cid = len(bounds)
+                # The trapezoid, without repeated corners (x_left < x, so only the
+                # vertical sides can close up).
+                if yb0 != yt0:
+                    flat += (x_left, yb0, x, yb1)
                 else:
-                    hi = mid
-            active.insert(lo, e)
-        for k in sorted({k for y in ys for k in span(x, y)}):
-            b, t = active[k], active[k + 1]
-            if edges.above[b] < 0 or b in open_cells:
+                    flat += (x, yb1)
+                if yt1 != yb1:
+                    flat += (x, yt1, x_left, yt0)
+                else:
+                    flat += (x_left, yt0)
+                sizes.append(2 + (yb0 != yt0) + (yt1 != yb1))
+                bounds.append((b, t, x_left, x))
+                closed.append((yb1, yt1, cid))
+                for other, p, q in sides:
+                    links.append((cid, other, p, q))
+        for e in ends.get(x, ()):
+            near = bisect_left(ya, y2s[e] - eps)
+            for k in range(max(near - 2, 0), len(active)):
+                if active[k] == e:
+                    break
+            else:
+                raise RuntimeError(f'sweep lost edge {e}')  # a bug in the arrangement
+            del active[k]
+            del ya[k]
+        new = starts.get(x)
+        if new:
+            for e in sorted(new, key=lambda e: (y1s[e], slopes[e])):
+                key = (y1s[e], slopes[e])
+                lo, hi = 0, len(active)
+                while lo < hi:
+                    mid = (lo + hi) // 2
+                    if (ya[mid], slopes[active[mid]]) < key:
+                        lo = mid + 1
+                    else:
+                        hi = mid
+                active.insert(lo, e)
+                ya.insert(lo, y1s[e])
+        for k in touched(ya, ys):
+            b = active[k]
+            if above[b] < 0 or b in open_cells:
                 continue
+            t = active[k + 1]
             # A cell opened here shares a vertical side with each cell just closed whose
             # y range overlaps its own (both lists are short: the cells around the vertices).
-            y0, y1 = edges.y_at(b, x), edges.y_at(t, x)
-            sides = [(cid, (x, max(y0, c0)), (x, min(y1, c1))) for c0, c1, cid in closed
-                     if min(y1, c1) - max(y0, c0) > eps]
-            open_cells[b] = (t, x, sides)
+            y0, y1 = ya[k], ya[k + 1]
+            # (Conditional expressions pick as max() and min() do, ties included.)
+            sides = [(cid, (x, c0 if c0 > y0 else y0), (x, c1 if c1 < y1 else y1))
+                     for c0, c1, cid in closed
+                     if (c1 if c1 < y1 else y1) - (c0 if c0 > y0 else y0) > eps]
+            open_cells[b] = (t, x, y0, y1, sides)
     # Shapely objects in bulk: one call for all cells, not one per cell.
-    sizes = [len(r) for r in rings]
-    polys = shapely.polygons(shapely.linearrings(
-        np.array([p for r in rings for p in r]).reshape(-1, 2),
-        indices=np.repeat(np.arange(len(rings)), sizes))) if rings else []
-    cents = shapely.get_coordinates(shapely.centroid(polys)) if rings else []
+    if bounds:
+        polys = shapely.polygons(shapely.linearrings(
+            np.array(flat).reshape(-1, 2), indices=np.repeat(np.arange(len(sizes)), sizes)))
+        cxy = shapely.get_coordinates(shapely.centroid(polys))
+        cents = cxy.tolist()
+    else:
+        polys, cents = [], []
     cells = []
+    nodes = []
     for cid, ((b, _, _, _), poly, c) in enumerate(zip(bounds, polys, cents)):
-        label = faces[edges.above[b]][1]
-        cells.append(Cell(cid, label, poly, (float(c[0]), float(c[1]))))
-        graph.add_node(cid, centroid=(float(c[0]), float(c[1])), label=label)
-    _link_across_edges(graph, bounds, edges, eps)
-    for a, b, data in graph.edges(data=True):  # the rewards' d(l, r), computed once
-        (xa, ya), (xb, yb) = cells[a].centroid, cells[b].centroid
-        data['distance'] = float(np.hypot(xb - xa, yb - ya))
+        label = faces[above[b]][1]
+        centroid = (c[0], c[1])
+        cells.append(Cell(cid, label, poly, centroid))
+        nodes.append((cid, {'centroid': centroid, 'label': label}))
+    swept = len(links)
+    links += _across_edges(bounds, y_at)
+    graph = nx.Graph()
+    if links:
+        # Lengths (and the across-edge pieces' test) and the rewards' d(l, r) of every link
+        # in one np.hypot over arrays, not one scalar call each (np.hypot, not math.hypot:
+        # the latter rounds differently).
+        a_s, b_s, p_s, q_s = zip(*links)
+        p_xy, q_xy = np.array(p_s), np.array(q_s)
+        d_xy = q_xy - p_xy
+        lengths = np.hypot(d_xy[:, 0], d_xy[:, 1])
+        keep = (lengths[swept:] > eps).tolist()
+        mids = map(tuple, (0.5 * (p_xy + q_xy)).tolist())
+        ca, cb = cxy[list(a_s)], cxy[list(b_s)]
+        dists = np.hypot(cb[:, 0] - ca[:, 0], cb[:, 1] - ca[:, 1]).tolist()
+        data = [(a, b, {'segment': pq, 'length': length, 'midpoint': mid, 'distance': d})
+                for a, b, pq, length, mid, d in zip(a_s, b_s, zip(p_s, q_s), lengths.tolist(),
+                                                     mids, dists)]
+        # The sweep's links make the graph's first nodes (in the order they meet them), the
+        # cells the rest, then the links across edges: the order it was always built in.
+        graph.add_edges_from(data[:swept])
+        graph.add_nodes_from(nodes)
+        graph.add_edges_from(link for link, ok in zip(data[swept:], keep) if ok)
+    else:
+        graph.add_nodes_from(nodes)
     region = shapely.union_all([f for f, _ in faces]) if faces else free
     return Decomposition(cells, graph, region)
 
 
-def _find(active: list[int], edges: _Edges, e: int, x: float, eps: float) -> int:
-    """Return the position of edge ``e`` in the active list (it ends at x)."""
-    y = edges.y2[e]
-    lo, hi = 0, len(active)
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if edges.y_at(active[mid], x) < y - eps:
-            lo = mid + 1
-        else:
-            hi = mid
-    for k in range(max(lo - 2, 0), len(active)):
-        if active[k] == e:
-            return k
-    raise RuntimeError(f'sweep lost edge {e}')  # would be a bug in the arrangement
+def _across_edges(bounds: list, y_at) -> list:
+    """Return the pieces (cell, cell, p, q) where cells above and below an edge overlap in x.
 
-
-def _emit(rings, bounds, edges, b, t, x_left, x_right) -> Optional[int]:
-    """Record the trapezoid between edges b and t over [x_left, x_right]; return its index."""
-    if x_right <= x_left:
-        return None
-    yb0, yb1 = edges.y_at(b, x_left), edges.y_at(b, x_right)
-    yt0, yt1 = edges.y_at(t, x_left), edges.y_at(t, x_right)
-    if yt0 - yb0 + yt1 - yb1 <= 0.0:
-        return None  # a sliver between edges that meet at both ends: no area
-    pts = [(x_left, yb0), (x_right, yb1), (x_right, yt1), (x_left, yt0)]
-    rings.append([p for i, p in enumerate(pts) if p != pts[i - 1]])
-    bounds.append((b, t, x_left, x_right))
-    return len(rings) - 1
-
-
-def _link_across_edges(graph: nx.Graph, bounds: list, edges: _Edges, eps: float) -> None:
-    """Join cells above and below an arrangement edge where their x ranges overlap."""
+    Some are points to rounding: the caller drops those not longer than eps (the piece's
+    length, not its x extent: a steep edge shares much boundary over a tiny x range).
+    """
     above: dict[int, list] = {}
     below: dict[int, list] = {}
     for cid, (b, t, xl, xr) in enumerate(bounds):
         above.setdefault(b, []).append((xl, xr, cid))  # the cell lies above its bottom edge
         below.setdefault(t, []).append((xl, xr, cid))
+    found = []
     for e, ups in above.items():
         downs = below.get(e)
         if not downs:
@@ -325,23 +397,14 @@ def _link_across_edges(graph: nx.Graph, bounds: list, edges: _Edges, eps: float)
         downs.sort()
         i = j = 0
         while i < len(ups) and j < len(downs):
-            x0 = max(ups[i][0], downs[j][0])
-            x1 = min(ups[i][1], downs[j][1])
-            # Compare the piece's length, not its x extent: a steep edge shares much
-            # boundary over a tiny x range.
+            ul, ur, uc = ups[i]
+            dl, dr, dc = downs[j]
+            x0 = dl if dl > ul else ul
+            x1 = dr if dr < ur else ur
             if x1 > x0:
-                p, q = (x0, edges.y_at(e, x0)), (x1, edges.y_at(e, x1))
-                if np.hypot(q[0] - p[0], q[1] - p[1]) > eps:
-                    _add_link(graph, ups[i][2], downs[j][2], p, q)
-            if ups[i][1] < downs[j][1]:
+                found.append((uc, dc, (x0, y_at(e, x0)), (x1, y_at(e, x1))))
+            if ur < dr:
                 i += 1
             else:
                 j += 1
-
-
-def _add_link(graph: nx.Graph, a: int, b: int, p: tuple, q: tuple) -> None:
-    length = float(np.hypot(q[0] - p[0], q[1] - p[1]))
-    graph.add_edge(a, b, segment=(p, q), length=length,
-                   midpoint=(0.5 * (p[0] + q[0]), 0.5 * (p[1] + q[1])))
-
-
+    return found
