@@ -222,3 +222,34 @@ def test_the_launcher_repairs_the_bag_of_a_recorder_that_died(tmp_path, ros_doma
     # Killed at t = 15 s or a little later; 4 simulated seconds a wall second.
     assert topics['/clock'] > (15 - 4) / 0.05
     assert sum(1 for t, _ in mcap_messages(out / 'bag') if t == '/clock') == topics['/clock']
+
+
+def test_bag_reindex_after_pid_repairs_once_the_writer_is_gone(tmp_path):
+    """What a stuck recorder starts before it is ended: a repair that waits for it."""
+    bag = tmp_path / 'bag'
+    writer = BagWriter(bag)
+    writer.add_topic('/seq', 'std_msgs/msg/Header')
+    for i in range(50):
+        writer.write('/seq', i * 10**6, serialize_message(Header(frame_id=str(i))))
+    writer.flush(0.0)  # never closed: the recorder is "stuck"
+    still = subprocess.Popen(['sleep', '30'])
+    try:
+        cmd = [str(BIN / 'bag_reindex'), '--after-pid', str(still.pid), str(bag)]
+        refused = subprocess.run([*cmd, '--wait', '0.3'], capture_output=True, text=True,
+                                 timeout=30)
+        assert refused.returncode == 2 and not is_complete(bag)
+        assert f'process {still.pid} still running after 0.3 s' in refused.stderr
+        started = time.monotonic()
+        repair = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                  text=True)
+        time.sleep(1.0)
+        assert repair.poll() is None and not is_complete(bag), 'repaired while "writing"'
+        still.kill()  # ended, not yet reaped by us: a zombie counts as gone
+        out, err = repair.communicate(timeout=30)
+    finally:
+        still.kill()
+        still.wait()
+    assert repair.returncode == 0, err
+    assert time.monotonic() - started < 10.0
+    assert is_complete(bag)
+    assert [m.frame_id for _, _, m in messages(bag)] == [str(i) for i in range(50)]

@@ -1,4 +1,4 @@
-"""A node whose launcher dies: SIGTERM at once, and a stuck one ends and says where it was.
+"""A node whose launcher dies: SIGTERM at once; a stuck one says where it was, and ends.
 
 A plain process stands for a node here (what :func:`mp_msgs_py.nodes.die_with_launcher`
 does needs no ROS), and another for its launcher, killed with SIGKILL as nothing can
@@ -28,6 +28,7 @@ NODE = textwrap.dedent("""
         signal.signal(signal.SIGTERM, lambda *_: (out.write_text('SIGTERM'), sys.exit(0)))
     else:
         signal.signal(signal.SIGTERM, lambda *_: out.write_text('SIGTERM, ignored'))
+    nodes.when_stuck(lambda: Path(sys.argv[1] + '.last_words').write_text(str(time.time())))
     assert nodes.die_with_launcher(poll=0.05)
 
     def stuck_in_its_work():
@@ -79,6 +80,7 @@ def test_an_orphan_gets_sigterm_at_once(tmp_path):
     _, took, out = orphan(tmp_path, 'stops')
     assert out.read_text() == 'SIGTERM'
     assert took < 2.0
+    assert not Path(f'{out}.last_words').exists()  # it stopped: no last words
     assert not (tmp_path / 'log').exists() or not list((tmp_path / 'log').glob('*_stuck.txt'))
 
 
@@ -91,6 +93,9 @@ def test_an_orphan_stuck_after_sigterm_ends_and_says_where(tmp_path):
     text = stuck[0].read_text()
     assert 'still running 1 s after SIGTERM' in text
     assert 'stuck_in_its_work' in text  # the main thread's stack: where it was
+    # Its last words were said (a recorder's: the repair of its bag), after the dump.
+    said = float(Path(f'{out}.last_words').read_text())
+    assert said >= stuck[0].stat().st_mtime - 0.05
 
 
 def test_a_node_run_by_hand_is_not_watched(monkeypatch):

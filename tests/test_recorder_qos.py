@@ -1,6 +1,7 @@
 """What the bag says of its topics: the publishers' offered QoS and the RIHS01 type hashes."""
 
 from pathlib import Path
+import subprocess
 
 from conftest import spin_until
 from mcap.reader import make_reader
@@ -16,7 +17,7 @@ from rosbags.highlevel import AnyReader
 from std_msgs.msg import Header
 import yaml
 
-from mp_bringup.bag import BagWriter, offered_qos
+from mp_bringup.bag import BagWriter, is_complete, messages, offered_qos
 from mp_bringup.recorder_node import contract_profile, offered_profile, RecorderNode
 from mp_msgs_py import qos
 
@@ -163,3 +164,31 @@ def test_rosbags_hash_is_the_one_rclpy_reports(ros_context, tmp_path):
         assert bag.type_hash(info.topic_type) == str(info.topic_type_hash), topic
     bag.close()
     node.destroy_node()
+
+
+def test_a_stuck_recorder_leaves_the_repair_of_its_bag_behind(ros_context, tmp_path):
+    """What its last words start: a repair that waits for the recorder's end, then runs."""
+    recorder = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter('output', value=str(tmp_path / 'bag'))])
+    pub = recorder.create_publisher(Header, 'probe', 10)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(recorder)
+
+    def recorded() -> bool:
+        pub.publish(Header())
+        return recorder.bag.counts.get('/probe', 0) > 0
+    assert spin_until(ex, recorded, timeout=10.0)
+    recorder.bag.flush(0.0)  # on disk, never closed: what a stuck recorder leaves
+    stand_in = subprocess.Popen(['sleep', '1'])  # for the recorder's own process
+    try:
+        repair = recorder.repair_when_gone(stand_in.pid)
+        assert repair is not None
+        assert repair.wait(timeout=30) == 0
+        assert stand_in.poll() is not None, 'repaired before the writer was gone'
+    finally:
+        stand_in.kill()
+        stand_in.wait()
+    assert is_complete(tmp_path / 'bag')
+    assert any(topic == '/probe' for topic, _, _ in messages(tmp_path / 'bag'))
+    recorder.bag.closed = True  # repaired in its place: not to be written over
+    recorder.destroy_node()

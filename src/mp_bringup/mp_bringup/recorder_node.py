@@ -16,8 +16,10 @@ topics of the Marco Polo contract they are taken from the contract's profile
 
 from functools import partial
 import importlib
+import os
 from pathlib import Path
 import re
+import subprocess
 import sys
 from typing import Optional
 
@@ -39,7 +41,7 @@ from std_msgs.msg import Header
 
 from mp_bringup.bag import BagWriter, CHUNK_SECONDS, offered_qos
 from mp_msgs_py import names, qos
-from mp_msgs_py.nodes import float_range, run
+from mp_msgs_py.nodes import float_range, run, when_stuck
 
 
 def message_class(type_name: str) -> type:
@@ -136,7 +138,21 @@ class RecorderNode(Node):
         self._flush_timer = self.create_timer(CHUNK_SECONDS / 2, self.bag.flush,
                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'recording to {self.bag.path}')
+        when_stuck(lambda: self.repair_when_gone(os.getpid()))
         self._on_discover()
+
+    def repair_when_gone(self, pid: int) -> Optional[subprocess.Popen]:
+        """Start the repair of the open bag, to run once process ``pid`` (this one) is gone.
+
+        For a recorder stuck after its launcher died, about to be ended: its bag would stay
+        without footer and metadata.yaml. Returns the repair's process (None: bag closed).
+        """
+        if self.bag.closed:
+            return None
+        return subprocess.Popen(
+            [sys.executable, '-m', 'mp_bringup.bag_reindex', '--after-pid', str(pid),
+             str(self.bag.path)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL, start_new_session=True)
 
     def _on_discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():

@@ -241,10 +241,28 @@ def die_with_launcher(poll: float = 0.2) -> bool:
         os.kill(os.getpid(), signal.SIGTERM)
         time.sleep(ORPHAN_GRACE)
         _dump_stuck()
+        for hook in _last_words:
+            try:
+                hook()
+            except Exception:  # noqa: BLE001 (exiting anyway; the others still get their turn)
+                pass
         os._exit(1)
 
     threading.Thread(target=watch, name='die_with_launcher', daemon=True).start()
     return True
+
+
+_last_words: list[Callable[[], None]] = []
+
+
+def when_stuck(hook: Callable[[], None]) -> None:
+    """Have ``hook()`` called before this process ends, stuck after SIGTERM, as an orphan.
+
+    The watcher thread calls it :data:`ORPHAN_GRACE` after the launcher died. The main
+    thread is stuck then, so a hook should hand its work to another process (a recorder
+    starts the repair of its bag, to run once this process is gone).
+    """
+    _last_words.append(hook)
 
 
 def _dump_stuck() -> Optional[Path]:
