@@ -62,6 +62,16 @@ class _Geometry:
         cross = self.unit[:, 0] * pts[..., 1, None] - self.unit[:, 1] * pts[..., 0, None]
         return np.all(cross >= self.offset - eps, axis=-1)
 
+    def inside_xy(self, x: np.ndarray, y: np.ndarray, eps: float = 1e-9) -> np.ndarray:
+        """Return :meth:`inside` of the points of coordinates ``x, y`` (the same shape)."""
+        # An edge at a time on whole arrays: the same products and comparisons as
+        # inside's, without its (..., E) intermediates and reduction over a short axis.
+        bound = self.offset - eps
+        ok = self.unit[0, 0] * y - self.unit[0, 1] * x >= bound[0]
+        for e in range(1, len(bound)):
+            ok &= self.unit[e, 0] * y - self.unit[e, 1] * x >= bound[e]
+        return ok
+
 
 @lru_cache(maxsize=64)
 def _geometry_cached(shape: tuple, data: bytes) -> _Geometry:
@@ -275,10 +285,14 @@ def _corners(g: _Geometry, centres: np.ndarray, radii: np.ndarray) -> np.ndarray
     return np.concatenate(out, axis=1)
 
 
-def _relative(w: np.ndarray, cos_n: np.ndarray, sin_n: np.ndarray) -> np.ndarray:
-    """Return the angle of vectors ``w`` (..., 2) from the inward normal, in (-pi, pi]."""
-    return np.arctan2(w[..., 1] * cos_n - w[..., 0] * sin_n,
-                      w[..., 0] * cos_n + w[..., 1] * sin_n)
+def _relative_xy(wx: np.ndarray, wy: np.ndarray, cos_n: np.ndarray,
+                 sin_n: np.ndarray) -> np.ndarray:
+    """Return the angle of vectors ``(wx, wy)`` from the inward normal, in (-pi, pi]."""
+    y = wy * cos_n
+    y -= wx * sin_n
+    x = wx * cos_n
+    x += wy * sin_n
+    return np.arctan2(y, x, out=y)
 
 
 def _intervals(g: _Geometry, points: np.ndarray, normals: np.ndarray, centres: np.ndarray,
@@ -288,49 +302,70 @@ def _intervals(g: _Geometry, points: np.ndarray, normals: np.ndarray, centres: n
     With ``detail``, also which extreme point bounds each end (G, m, n, 2): -1 the tangent
     formula, else the index of the chosen candidate of a disc sticking out of S.
     """
-    v = centres[:, None, :, :] - points[:, :, None, :]
-    dist = np.hypot(v[..., 0], v[..., 1])
+    # Coordinates apart, each contiguous, and in place where a temporary would do: the
+    # same operations on the same values as on (..., 2) vectors, with fewer passes and
+    # fresh arrays.
+    px, py = points[..., 0], points[..., 1]
+    vx = centres[..., 0][:, None, :] - px[:, :, None]
+    vy = centres[..., 1][:, None, :] - py[:, :, None]
+    dist = np.hypot(vx, vy)
     cos_n, sin_n = np.cos(normals)[..., None], np.sin(normals)[..., None]
-    phi = _relative(v, cos_n, sin_n)
+    phi = _relative_xy(vx, vy, cos_n, sin_n)
     outside = dist > radii[:, None, :]
-    alpha = np.arcsin(np.where(outside, radii[:, None, :] / np.maximum(dist, 1e-300), 1.0))
-    lo, hi = phi - alpha, phi + alpha
+    ratio = radii[:, None, :] / np.maximum(dist, 1e-300, out=vx)
+    np.copyto(ratio, 1.0, where=~outside)
+    alpha = np.arcsin(ratio, out=ratio)
+    lo, hi = phi - alpha, np.add(phi, alpha, out=phi)
     groups, n = radii.shape
+    m = lo.shape[1]
     source = np.full(lo.shape + (2,), -1) if detail else None
     corners = _corners(g, centres.reshape(-1, 2), radii.reshape(-1)).reshape(groups, n, -1, 2)
     stick = np.any(~np.isnan(corners[..., 0]), axis=2)  # (G, n)
     if stick.any():
         # A disc that sticks out of S: the interval runs between the extreme directions of
-        # D ∩ S, among its tangent points that lie in S and its corners.
+        # D ∩ S, among its tangent points that lie in S and its corners. Candidates first
+        # (c, s, m): the extremes are then taken across whole contiguous rows.
         gi, ni = np.nonzero(stick)
-        base, nrm = points[gi], normals[gi][..., None]  # (s, m, 2), (s, m, 1)
-        cn, sn = cos_n[gi], sin_n[gi]
+        # Flat indices of the (s, m) entries [gi, :, ni] of the (G, m, n) arrays: a take
+        # and a put instead of indexing with a slice between two index arrays.
+        at = (gi * (m * n) + ni)[:, None] + n * np.arange(m)[None, :]
+        bx, by, nrm = px[gi], py[gi], normals[gi]  # (s, m)
+        cn, sn = cos_n[gi, :, 0], sin_n[gi, :, 0]
         r = radii[gi, ni][:, None]
-        tangent = np.sqrt(np.maximum(dist[gi, :, ni] ** 2 - r ** 2, 0.0))
-        ends = np.stack([lo[gi, :, ni], hi[gi, :, ni]], axis=-1)  # (s, m, 2)
+        tangent = np.sqrt(np.maximum(dist.take(at) ** 2 - r ** 2, 0.0))
+        ends = np.stack([lo.take(at), hi.take(at)])  # (2, s, m)
         heading = ends + nrm
-        touch = base[:, :, None, :] + tangent[..., None, None] * np.stack(
-            [np.cos(heading), np.sin(heading)], axis=-1)
+        tx = np.cos(heading)
+        tx *= tangent
+        tx += bx
+        ty = np.sin(heading, out=heading)
+        ty *= tangent
+        ty += by
         # Keep only as many corner slots as the disc with the most corners needs.
         pts = corners[gi, ni]
         order = np.argsort(np.isnan(pts[..., 0]), axis=1, kind='stable')
         pts = np.take_along_axis(pts, order[..., None], axis=1)
         pts = pts[:, :int(np.max(np.sum(~np.isnan(pts[..., 0]), axis=1)))]
-        w = pts[:, None, :, :] - base[:, :, None, :]  # (s, m, slots, 2)
-        cands = np.concatenate([np.where(g.inside(touch), ends, np.nan), np.clip(
-            _relative(w, cn, sn), -HALF_PI, HALF_PI)], axis=2)
+        wx = pts[..., 0].T[:, :, None] - bx  # (slots, s, m)
+        wy = pts[..., 1].T[:, :, None] - by
+        cands = np.concatenate([np.where(g.inside_xy(tx, ty), ends, np.nan), np.clip(
+            _relative_xy(wx, wy, cn, sn), -HALF_PI, HALF_PI)])
         missing = np.isnan(cands)
         low = np.where(missing, np.inf, cands)
-        high = np.where(missing, -np.inf, cands)
-        lo[gi, :, ni] = np.min(low, axis=2)
-        hi[gi, :, ni] = np.max(high, axis=2)
+        np.copyto(cands, -np.inf, where=missing)
+        high = cands
+        lo.put(at, np.min(low, axis=0))
+        hi.put(at, np.max(high, axis=0))
         if detail:
-            source[gi, :, ni, 0] = np.argmin(low, axis=2)
-            source[gi, :, ni, 1] = np.argmax(high, axis=2)
-    lo = np.where(outside, np.maximum(lo, -HALF_PI), -HALF_PI)
-    hi = np.where(outside, np.minimum(hi, HALF_PI), HALF_PI)
+            source[gi, :, ni, 0] = np.argmin(low, axis=0)
+            source[gi, :, ni, 1] = np.argmax(high, axis=0)
+    inner = ~outside
+    np.maximum(lo, -HALF_PI, out=lo)
+    np.copyto(lo, -HALF_PI, where=inner)
+    np.minimum(hi, HALF_PI, out=hi)
+    np.copyto(hi, HALF_PI, where=inner)
     # No boundary crossing, no vertex inside and the centre outside S: D ∩ S is empty.
-    away = ~stick & ~g.inside(centres)
+    away = ~stick & ~g.inside_xy(centres[..., 0], centres[..., 1])
     if away.any():
         lo = np.where(away[:, None, :], 1.0, lo)
         hi = np.where(away[:, None, :], -1.0, hi)
@@ -590,12 +625,18 @@ class EndRanks:
 
     Each pair is (lower ends, upper ends), (candidates, nodes): the ends clipped to
     [-pi/2, pi/2], the same shifted by 4 a row, and how many of the sensors' ends lie at or
-    below them.
+    below them. ``sensors`` are the sensors' ends, shifted and sorted (nodes, 2 n), ``flat``
+    the ranks as flat indices into (nodes, 2 n + 1) tables, ``nonempty`` where upper > lower,
+    ``table`` :func:`_sorted_ends` of the sensors.
     """
 
     ends: tuple[np.ndarray, np.ndarray]
     shifted: tuple[np.ndarray, np.ndarray]
     ranks: tuple[np.ndarray, np.ndarray]
+    sensors: np.ndarray | None = None
+    flat: tuple[np.ndarray, np.ndarray] | None = None
+    nonempty: np.ndarray | None = None
+    table: tuple | None = None
 
 
 def end_ranks(lo: np.ndarray, hi: np.ndarray, cand_lo: np.ndarray,
@@ -612,20 +653,17 @@ def end_ranks(lo: np.ndarray, hi: np.ndarray, cand_lo: np.ndarray,
     # Row-major queries (the candidates come transposed): every pass over them is faster.
     ends = tuple(np.ascontiguousarray(np.clip(c.T, -HALF_PI, HALF_PI)) for c in (cand_lo, cand_hi))
     moved = tuple(x + shift[None, :] for x in ends)
-    return EndRanks(ends, moved, tuple(_ranks(shifted, x) for x in moved))
+    ranks = tuple(_ranks(shifted, x) for x in moved)
+    row = ((shifted.shape[1] + 1) * np.arange(len(shifted)))[None, :]
+    return EndRanks(ends, moved, ranks, shifted, tuple(r + row for r in ranks),
+                    ends[1] > ends[0], _sorted_ends(lo, hi))
 
 
-def _measure_with_one_more(lo: np.ndarray, hi: np.ndarray, k: int, a: np.ndarray,
-                           b: np.ndarray, ranks: tuple | None = None) -> np.ndarray:
-    """Return, per (candidate, node), the >= k measure once interval [a, b] joins ``lo, hi``.
+def _sorted_ends(lo: np.ndarray, hi: np.ndarray):
+    """Return every row's ends between -pi/2 and pi/2 (nodes, n + 2), sorted, and their steps.
 
-    ``lo, hi`` (nodes, n) are fixed; ``a, b`` (candidates, nodes). Adding one interval
-    raises the count by one on [a, b], so the new measure is the old one plus the measure of
-    [a, b] where exactly k - 1 of the others overlap: a difference of one cumulative
-    function, piecewise linear between the sorted ends of the others, evaluated at b and a.
-    ``ranks``, if given, are where a and b fall among the ends of ``lo, hi``, as
-    :func:`_ranks` finds them (the search is most of the work); a and b are then clipped to
-    [-pi/2, pi/2] already.
+    Also where each end of the row ``[-pi/2, lo..., hi..., pi/2]`` went (a stable sort):
+    ``(ends, delta, position)``.
     """
     m = lo.shape[0]
     valid = hi > lo
@@ -634,28 +672,92 @@ def _measure_with_one_more(lo: np.ndarray, hi: np.ndarray, k: int, a: np.ndarray
     delta = np.concatenate([np.zeros((m, 1), np.int64), valid.astype(np.int64),
                             -valid.astype(np.int64), np.zeros((m, 1), np.int64)], axis=1)
     order = np.argsort(ends, axis=1, kind='stable')
-    ends = np.take_along_axis(ends, order, axis=1)
-    count = np.cumsum(np.take_along_axis(delta, order, axis=1), axis=1)[:, :-1]
+    position = np.empty_like(order)
+    np.put_along_axis(position, order, np.arange(order.shape[1])[None, :], axis=1)
+    return (np.take_along_axis(ends, order, axis=1), np.take_along_axis(delta, order, axis=1),
+            position)
+
+
+def _one_more_tables(ends: np.ndarray, delta: np.ndarray, k: int):
+    """Return ``_measure_with_one_more``'s tables from :func:`_sorted_ends`, rows flattened.
+
+    ``(base (nodes,), ends, cum, ind)``: the measure covered >= k times, the cumulative
+    measure where exactly k - 1 overlap and its indicator, per sorted end.
+    """
+    m = ends.shape[0]
+    count = np.cumsum(delta, axis=1)[:, :-1]
     seg = np.diff(ends, axis=1)
     base = np.sum(seg * (count >= k), axis=1)
     ind = (count == k - 1).astype(float)
     cum = np.concatenate([np.zeros((m, 1)), np.cumsum(seg * ind, axis=1)], axis=1)
-    if ranks is None:
-        # Row-major queries (candidates are often given transposed): every pass is faster.
-        a = np.ascontiguousarray(np.clip(a, -HALF_PI, HALF_PI))
-        b = np.ascontiguousarray(np.clip(b, -HALF_PI, HALF_PI))
-        shift = 4.0 * np.arange(m)[None, :]
-        shifted = ends[:, 1:-1] + shift.T
-        ranks = _ranks(shifted, a + shift), _ranks(shifted, b + shift)
+    ind = np.concatenate([ind, np.zeros((m, 1))], axis=1)  # rows as wide as ends
+    return base, ends, cum.ravel(), ind.ravel()
+
+
+def _measure_with_one_more(lo: np.ndarray, hi: np.ndarray, k: int, a: np.ndarray,
+                           b: np.ndarray) -> np.ndarray:
+    """Return, per (candidate, node), the >= k measure once interval [a, b] joins ``lo, hi``.
+
+    ``lo, hi`` (nodes, n) are fixed; ``a, b`` (candidates, nodes). Adding one interval
+    raises the count by one on [a, b], so the new measure is the old one plus the measure of
+    [a, b] where exactly k - 1 of the others overlap: a difference of one cumulative
+    function, piecewise linear between the sorted ends of the others, evaluated at b and a.
+    """
+    m = lo.shape[0]
+    base, ends, cum_f, ind_f = _one_more_tables(*_sorted_ends(lo, hi)[:2], k)
+    # Row-major queries (candidates are often given transposed): every pass is faster.
+    a = np.ascontiguousarray(np.clip(a, -HALF_PI, HALF_PI))
+    b = np.ascontiguousarray(np.clip(b, -HALF_PI, HALF_PI))
+    shift = 4.0 * np.arange(m)[None, :]
+    shifted = ends[:, 1:-1] + shift.T
+    ranks = _ranks(shifted, a + shift), _ranks(shifted, b + shift)
     # Flat indices into the (m, n + 2) tables: far cheaper than broadcast row indices.
     row = (ends.shape[1] * np.arange(m))[None, :]
-    ends_f, cum_f = ends.ravel(), cum.ravel()
-    ind_f = np.concatenate([ind, np.zeros((m, 1))], axis=1).ravel()  # rows as wide as ends
+    ends_f = ends.ravel()
 
     def f(x: np.ndarray, j: np.ndarray) -> np.ndarray:
         at = j + row
         return cum_f.take(at) + (x - ends_f.take(at)) * ind_f.take(at)
     return base[None, :] + np.where(b > a, f(b, ranks[1]) - f(a, ranks[0]), 0.0)
+
+
+def _measure_moved(lo: np.ndarray, hi: np.ndarray, k: int, index: int,
+                   ranks: EndRanks) -> np.ndarray:
+    """Return :func:`_measure_with_one_more` of the sensors but ``index``, given ``ranks``.
+
+    ``ranks`` hold where the candidates' ends fall among all the sensors' ends. Sensor
+    ``index``'s own ends are taken off through a table per row: a rank r among all is
+    ``r - (p_lo <= r) - (p_hi <= r)`` among the others, p being how many of all the ends
+    lie at or below that own end (the same comparisons as of each query with the own end,
+    since the own end is one of all). The tables of the others' values are read through
+    it once per row and rank, not once per candidate.
+    """
+    m, n = lo.shape
+    # The others' ends, sorted: all the sensors' with the moved one's two taken out (what
+    # stays keeps its stable order, so this is the others' own stable sort).
+    ends, delta, position = ranks.table
+    keep = np.ones(ends.shape, bool)
+    rows = np.arange(m)
+    keep[rows, position[:, 1 + index]] = False
+    keep[rows, position[:, 1 + n + index]] = False
+    base, ends, cum_f, ind_f = _one_more_tables(ends[keep].reshape(m, -1),
+                                                delta[keep].reshape(m, -1), k)
+    shift = 4.0 * np.arange(m)
+    own = hi[:, index] > lo[:, index]
+    own_lo = np.where(own, lo[:, index], -HALF_PI) + shift
+    own_hi = np.where(own, hi[:, index], -HALF_PI) + shift
+    sensors = ranks.sensors
+    p_lo = np.count_nonzero(sensors <= own_lo[:, None], axis=1)
+    p_hi = np.count_nonzero(sensors <= own_hi[:, None], axis=1)
+    r = np.arange(sensors.shape[1] + 1)[None, :]
+    at = r - (p_lo[:, None] <= r) - (p_hi[:, None] <= r) + \
+        (ends.shape[1] * np.arange(m))[:, None]
+    ends_t, cum_t, ind_t = ends.ravel().take(at), cum_f.take(at), ind_f.take(at)
+
+    def f(x: np.ndarray, j: np.ndarray) -> np.ndarray:
+        return cum_t.take(j) + (x - ends_t.take(j)) * ind_t.take(j)
+    (a, b), (ja, jb) = ranks.ends, ranks.flat
+    return base[None, :] + np.where(ranks.nonempty, f(b, jb) - f(a, ja), 0.0)
 
 
 def coverage_now(rule: PerimeterRule, lo: np.ndarray, hi: np.ndarray, k: int) -> float:
@@ -683,21 +785,12 @@ def gains_from_intervals(rule: PerimeterRule, lo: np.ndarray, hi: np.ndarray, k:
         return np.zeros(cand_lo.shape[1])
     if now is None:
         now = coverage_now(rule, lo, hi, k)
-    others = [i for i in range(n) if i != index]
     if ranks is None:
+        others = [i for i in range(n) if i != index]
         measure = _measure_with_one_more(lo[:, others], hi[:, others], k, cand_lo.T,
                                          cand_hi.T)
     else:
-        # Take the moved sensor's own ends off the ranks among all: compared shifted, as
-        # the search compared them.
-        shift = 4.0 * np.arange(lo.shape[0])
-        own = hi[:, index] > lo[:, index]
-        own_lo = (np.where(own, lo[:, index], -HALF_PI) + shift)[None, :]
-        own_hi = (np.where(own, hi[:, index], -HALF_PI) + shift)[None, :]
-        mine = tuple(r - (own_lo <= x) - (own_hi <= x) for r, x in zip(ranks.ranks,
-                                                                        ranks.shifted))
-        measure = _measure_with_one_more(lo[:, others], hi[:, others], k, *ranks.ends,
-                                         ranks=mine)
+        measure = _measure_moved(lo, hi, k, index, ranks)
     return measure @ rule.weights / np.pi - now
 
 
