@@ -125,6 +125,8 @@ class _Component:
         self.src = np.array(src, dtype=np.intp)[order]
         self.dst = np.array(dst, dtype=np.intp)[order]
         self.dist = np.array(dist, dtype=float)[order]
+        # The pursuers planned on these cells share _labels' relaxations (by cell mask).
+        self.relaxations: dict = {}
 
 
 def cell_graph(graph: nx.Graph) -> CellGraph:
@@ -132,9 +134,38 @@ def cell_graph(graph: nx.Graph) -> CellGraph:
     return CellGraph(graph)
 
 
+def _relaxations(src: np.ndarray, dst: np.ndarray, cell_mask: np.ndarray, layers: int,
+                 start: int | None = None) -> tuple:
+    """Return :func:`_labels`'s relaxations: one per (arc, layer of its dst solved).
+
+    ``(into, read_cell, read, arc, first)``: the flat state each relaxes and the one it
+    reads, grouped by the state relaxed (one reduceat), and where each group starts. With
+    ``start``, only the states of cell ``start`` that are not solved otherwise (those
+    groups are apart from the others': the same members in the same order).
+    """
+    wanted = (np.arange(layers)[None, :] & cell_mask[:, None]) == cell_mask[:, None]
+    if start is None:
+        arc, layer = np.nonzero(wanted[dst])
+        into = dst[arc] * layers + layer
+        order = np.argsort(into, kind='stable')
+        arc, layer, into = arc[order], layer[order], into[order]
+    else:
+        # The arcs into ``start`` (dst is sorted), layer by layer: the stable order.
+        lo, hi = np.searchsorted(dst, [start, start + 1])
+        extra = np.flatnonzero(~wanted[start])
+        arc = np.tile(np.arange(lo, hi), len(extra))
+        layer = np.repeat(extra, hi - lo)
+        into = start * layers + layer
+    read_cell = src[arc]
+    read = read_cell * layers + (layer | cell_mask[read_cell])
+    first = np.flatnonzero(np.concatenate([[True], into[1:] != into[:-1]])) if len(into) \
+        else np.zeros(0, np.intp)
+    return into, read_cell, read, arc, first
+
+
 def _labels(src: np.ndarray, dst: np.ndarray, step: np.ndarray, cell_mask: np.ndarray,
             gains: np.ndarray, ones: list[int], w1: float, w2: float,
-            start: int | None = None) -> np.ndarray:
+            start: int | None = None, cache: dict | None = None) -> np.ndarray:
     """Return the label (cells, credited sets) of the states a search reads: minus the bound.
 
     ``src, dst, step`` are the arcs of the reversed product graph's cells (grouped by
@@ -147,39 +178,47 @@ def _labels(src: np.ndarray, dst: np.ndarray, step: np.ndarray, cell_mask: np.nd
     w3 d``), and the least solution is unique: these are that search's labels to the bit.
     Only the states that hold their cell's tracks (``m & mask == mask``) are solved, and
     every state of cell ``start`` (the search begins at (start, 0)); the others keep their
-    terminal value (no walk is in them, no label reads them).
+    terminal value (no walk is in them, no label reads them). ``cache`` (a dict kept with
+    ``src, dst``) keeps the relaxations of each ``cell_mask`` between calls.
     """
     layers = len(ones)
     label = -(w1 * np.array(ones, dtype=float)[None, :] + w2 * gains[:, None])
     if not len(src):
         return label
-    wanted = (np.arange(layers)[None, :] & cell_mask[:, None]) == cell_mask[:, None]
+    key = (layers, cell_mask.tobytes())
+    plan = None if cache is None else cache.get(key)
+    if plan is None:
+        plan = _relaxations(src, dst, cell_mask, layers)
+        if cache is not None:
+            if len(cache) >= 8:  # masks of other tracks: keep a few
+                cache.clear()
+            cache[key] = plan
+    into, read_cell, read, arc, first = plan
     if start is not None:
-        wanted[start] = True
-    # One entry per (arc, layer of its dst solved): the flat state it relaxes and reads.
-    arc, layer = np.nonzero(wanted[dst])
-    into = dst[arc] * layers + layer
-    order = np.argsort(into, kind='stable')  # grouped by the state relaxed: one reduceat
-    arc, layer, into = arc[order], layer[order], into[order]
-    read_cell = src[arc]
-    read = read_cell * layers + (layer | cell_mask[read_cell])
+        more = _relaxations(src, dst, cell_mask, layers, start)
+        if len(more[0]):
+            first = np.concatenate([first, more[4] + len(into)])
+            into, read_cell, read, arc = (np.concatenate([x, y]) for x, y in zip(
+                (into, read_cell, read, arc), more))
     cost_step = step[arc]
     flat = label.reshape(-1)
-    changed = np.ones(len(gains), bool)
+    # The first round relaxes every arc: its groups are known.
+    cost = flat.take(read) + cost_step
+    targets = into[first]
     while True:
+        best = np.minimum.reduceat(cost, first)
+        lower = best < flat.take(targets)
+        hit = targets[lower]
+        flat[hit] = best[lower]
+        changed = np.zeros(len(gains), bool)
+        changed[hit // layers] = True
         act = np.flatnonzero(changed[read_cell])
         if not len(act):
             return label
         cost = flat.take(read[act]) + cost_step[act]
         targets = into[act]
         first = np.flatnonzero(np.concatenate([[True], targets[1:] != targets[:-1]]))
-        best = np.minimum.reduceat(cost, first)
         targets = targets[first]
-        lower = best < flat.take(targets)
-        hit = targets[lower]
-        flat[hit] = best[lower]
-        changed = np.zeros(len(gains), bool)
-        changed[hit // layers] = True
 
 
 def _bounds(cells: list, nbrs: Mapping[int, list], mask: Mapping[int, int],
@@ -217,9 +256,13 @@ def best_channel(graph: nx.Graph, start: int, start_xy: Sequence[float],
     tracks = sorted(set().union(*observe.values()) if observe else set())[:MAX_CREDITED_TRACKS]
     bit = {j: 1 << i for i, j in enumerate(tracks)}
     mask = dict.fromkeys(component, 0)
+    of_set: dict = {}  # many cells hold the same tracks
     for c, seen in observe.items():
         if seen and c in mask:
-            mask[c] = sum(bit[j] for j in seen if j in bit)
+            key = seen if isinstance(seen, frozenset) else frozenset(seen)
+            if key not in of_set:
+                of_set[key] = sum(bit[j] for j in seen if j in bit)
+            mask[c] = of_set[key]
     xy = prepared.centroid
     xy_start = tuple(start_xy)
     w1, w2, w3 = weights.w1, weights.w2, weights.w3
@@ -240,7 +283,7 @@ def best_channel(graph: nx.Graph, start: int, start_xy: Sequence[float],
     rows = _labels(comp.src, comp.dst, w3 * dist,
                    np.array([mask[c] for c in component], dtype=np.int64),
                    np.array([g[c] for c in component], dtype=float), ones, w1, w2,
-                   i_start).tolist()
+                   i_start, comp.relaxations).tolist()
     row = dict(zip(component, rows))
 
     def terminal(c: int, m: int) -> float:
