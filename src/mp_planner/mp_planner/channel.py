@@ -143,8 +143,8 @@ def _relaxations(src: np.ndarray, dst: np.ndarray, cell_mask: np.ndarray, layers
     ``start``, only the states of cell ``start`` that are not solved otherwise (those
     groups are apart from the others': the same members in the same order).
     """
-    wanted = (np.arange(layers)[None, :] & cell_mask[:, None]) == cell_mask[:, None]
     if start is None:
+        wanted = (np.arange(layers)[None, :] & cell_mask[:, None]) == cell_mask[:, None]
         arc, layer = np.nonzero(wanted[dst])
         into = dst[arc] * layers + layer
         order = np.argsort(into, kind='stable')
@@ -152,7 +152,8 @@ def _relaxations(src: np.ndarray, dst: np.ndarray, cell_mask: np.ndarray, layers
     else:
         # The arcs into ``start`` (dst is sorted), layer by layer: the stable order.
         lo, hi = np.searchsorted(dst, [start, start + 1])
-        extra = np.flatnonzero(~wanted[start])
+        own = cell_mask[start]
+        extra = np.flatnonzero((np.arange(layers) & own) != own)
         arc = np.tile(np.arange(lo, hi), len(extra))
         layer = np.repeat(extra, hi - lo)
         into = start * layers + layer
