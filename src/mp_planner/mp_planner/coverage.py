@@ -623,20 +623,18 @@ def _ranks(shifted: np.ndarray, x: np.ndarray) -> np.ndarray:
 class EndRanks:
     """Candidates' interval ends and where they fall among all the sensors' (:func:`end_ranks`).
 
-    Each pair is (lower ends, upper ends), (candidates, nodes): the ends clipped to
-    [-pi/2, pi/2], the same shifted by 4 a row, and how many of the sensors' ends lie at or
-    below them. ``sensors`` are the sensors' ends, shifted and sorted (nodes, 2 n), ``flat``
-    the ranks as flat indices into (nodes, 2 n + 1) tables, ``nonempty`` where upper > lower,
-    ``table`` :func:`_sorted_ends` of the sensors.
+    ``ends`` (lower ends, upper ends), each (candidates, nodes): the candidates' ends clipped
+    to [-pi/2, pi/2]; ``flat`` how many of the sensors' ends lie at or below them, as flat
+    indices into (nodes, 2 n + 1) tables; ``nonempty`` where upper > lower; ``sensors`` the
+    sensors' ends shifted by 4 a row and sorted (nodes, 2 n); ``table``
+    :func:`_sorted_ends` of the sensors.
     """
 
     ends: tuple[np.ndarray, np.ndarray]
-    shifted: tuple[np.ndarray, np.ndarray]
-    ranks: tuple[np.ndarray, np.ndarray]
-    sensors: np.ndarray | None = None
-    flat: tuple[np.ndarray, np.ndarray] | None = None
-    nonempty: np.ndarray | None = None
-    table: tuple | None = None
+    flat: tuple[np.ndarray, np.ndarray]
+    nonempty: np.ndarray
+    sensors: np.ndarray
+    table: tuple
 
 
 def end_ranks(lo: np.ndarray, hi: np.ndarray, cand_lo: np.ndarray,
@@ -652,11 +650,9 @@ def end_ranks(lo: np.ndarray, hi: np.ndarray, cand_lo: np.ndarray,
     shifted, shift = _shifted_ends(lo, hi)
     # Row-major queries (the candidates come transposed): every pass over them is faster.
     ends = tuple(np.ascontiguousarray(np.clip(c.T, -HALF_PI, HALF_PI)) for c in (cand_lo, cand_hi))
-    moved = tuple(x + shift[None, :] for x in ends)
-    ranks = tuple(_ranks(shifted, x) for x in moved)
     row = ((shifted.shape[1] + 1) * np.arange(len(shifted)))[None, :]
-    return EndRanks(ends, moved, ranks, shifted, tuple(r + row for r in ranks),
-                    ends[1] > ends[0], _sorted_ends(lo, hi))
+    flat = tuple(_ranks(shifted, x + shift[None, :]) + row for x in ends)
+    return EndRanks(ends, flat, ends[1] > ends[0], shifted, _sorted_ends(lo, hi))
 
 
 def _sorted_ends(lo: np.ndarray, hi: np.ndarray):
