@@ -38,6 +38,12 @@ def reference_relative(w, cos_n, sin_n):
                       w[..., 0] * cos_n + w[..., 1] * sin_n)
 
 
+def reference_inside(g, pts, eps=1e-9):
+    """Return which points (..., 2) lie in S (within eps), as the geometry tested it before."""
+    cross = g.unit[:, 0] * pts[..., 1, None] - g.unit[:, 1] * pts[..., 0, None]
+    return np.all(cross >= g.offset - eps, axis=-1)
+
+
 def reference_intervals(g, points, normals, centres, radii, detail=False):
     """Return ``(lo, hi)`` (and the sources) as :func:`_intervals` computed them before."""
     v = centres[:, None, :, :] - points[:, :, None, :]
@@ -66,7 +72,7 @@ def reference_intervals(g, points, normals, centres, radii, detail=False):
         pts = np.take_along_axis(pts, order[..., None], axis=1)
         pts = pts[:, :int(np.max(np.sum(~np.isnan(pts[..., 0]), axis=1)))]
         w = pts[:, None, :, :] - base[:, :, None, :]
-        cands = np.concatenate([np.where(g.inside(touch), ends, np.nan), np.clip(
+        cands = np.concatenate([np.where(reference_inside(g, touch), ends, np.nan), np.clip(
             reference_relative(w, cn, sn), -HALF_PI, HALF_PI)], axis=2)
         missing = np.isnan(cands)
         low = np.where(missing, np.inf, cands)
@@ -78,7 +84,7 @@ def reference_intervals(g, points, normals, centres, radii, detail=False):
             source[gi, :, ni, 1] = np.argmax(high, axis=2)
     lo = np.where(outside, np.maximum(lo, -HALF_PI), -HALF_PI)
     hi = np.where(outside, np.minimum(hi, HALF_PI), HALF_PI)
-    away = ~stick & ~g.inside(centres)
+    away = ~stick & ~reference_inside(g, centres)
     if away.any():
         lo = np.where(away[:, None, :], 1.0, lo)
         hi = np.where(away[:, None, :], -1.0, hi)

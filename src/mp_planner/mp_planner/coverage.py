@@ -57,15 +57,10 @@ class _Geometry:
     offset: np.ndarray  # (E,) cross product of each edge's direction and its first vertex
     key: tuple  # the vertices, hashable
 
-    def inside(self, pts: np.ndarray, eps: float = 1e-9) -> np.ndarray:
-        """Return which points (..., 2) lie in S, or within ``eps`` metres outside it."""
-        cross = self.unit[:, 0] * pts[..., 1, None] - self.unit[:, 1] * pts[..., 0, None]
-        return np.all(cross >= self.offset - eps, axis=-1)
-
-    def inside_xy(self, x: np.ndarray, y: np.ndarray, eps: float = 1e-9) -> np.ndarray:
-        """Return :meth:`inside` of the points of coordinates ``x, y`` (the same shape)."""
-        # An edge at a time on whole arrays: the same products and comparisons as
-        # inside's, without its (..., E) intermediates and reduction over a short axis.
+    def inside(self, x: np.ndarray, y: np.ndarray, eps: float = 1e-9) -> np.ndarray:
+        """Return which points ``x, y`` (one shape) lie in S, or within ``eps`` m outside it."""
+        # An edge at a time on whole arrays: no (..., E) intermediate reduced over a short
+        # axis.
         bound = self.offset - eps
         ok = self.unit[0, 0] * y - self.unit[0, 1] * x >= bound[0]
         for e in range(1, len(bound)):
@@ -348,7 +343,7 @@ def _intervals(g: _Geometry, points: np.ndarray, normals: np.ndarray, centres: n
         pts = pts[:, :int(np.max(np.sum(~np.isnan(pts[..., 0]), axis=1)))]
         wx = pts[..., 0].T[:, :, None] - bx  # (slots, s, m)
         wy = pts[..., 1].T[:, :, None] - by
-        cands = np.concatenate([np.where(g.inside_xy(tx, ty), ends, np.nan), np.clip(
+        cands = np.concatenate([np.where(g.inside(tx, ty), ends, np.nan), np.clip(
             _relative_xy(wx, wy, cn, sn), -HALF_PI, HALF_PI)])
         missing = np.isnan(cands)
         low = np.where(missing, np.inf, cands)
@@ -365,7 +360,7 @@ def _intervals(g: _Geometry, points: np.ndarray, normals: np.ndarray, centres: n
     np.minimum(hi, HALF_PI, out=hi)
     np.copyto(hi, HALF_PI, where=inner)
     # No boundary crossing, no vertex inside and the centre outside S: D ∩ S is empty.
-    away = ~stick & ~g.inside_xy(centres[..., 0], centres[..., 1])
+    away = ~stick & ~g.inside(centres[..., 0], centres[..., 1])
     if away.any():
         lo = np.where(away[:, None, :], 1.0, lo)
         hi = np.where(away[:, None, :], -1.0, hi)
