@@ -7,7 +7,7 @@ import shapely
 
 from mp_msgs_py.scenario import load_scenario
 from mp_msgs_py.workspace import free_space
-from mp_pursuit.detour import _clear, _clear_rows, DetourPlanner
+from mp_pursuit.detour import _clear, _clear_rows, DetourPlanner, shared_planner
 
 
 def _free_spaces():
@@ -94,8 +94,10 @@ def test_route_is_a_plain_dijkstra_on_geos_visibility(name):
     planner, free = PLANNERS[name], FREE[name]
     xy, n = planner._xy, len(planner._xy)
     rng = np.random.default_rng(2)
-    for _ in range(15):
-        start, goal = rng.uniform(0.0, 10.0, 2), rng.uniform(0.0, 10.0, 2)
+    outside = 0
+    for _ in range(40):
+        start, goal = rng.uniform(-0.5, 10.5, 2), rng.uniform(-0.5, 10.5, 2)
+        outside += not shapely.covers(free, shapely.points([start, goal])).all()
         discs = np.column_stack([rng.uniform(0.0, 10.0, (3, 2)), rng.uniform(0.1, 0.6, 3)])
         edges = planner._edges
         ok = _clear_rows(xy[edges[:, 0]], xy[edges[:, 1]], discs)
@@ -129,3 +131,16 @@ def test_route_is_a_plain_dijkstra_on_geos_visibility(name):
             path.append(planner._vertices[node])
             node = pred[node]
         assert route == path[::-1] + [tuple(goal)]
+    assert outside  # the search that an end outside the free space skips was checked too
+
+
+def test_pursuers_with_equal_free_spaces_share_one_planner():
+    paper = load_scenario('paper')
+    one, other = (free_space(paper.boundary, paper.obstacles, 0.125) for _ in range(2))
+    assert one is not other
+    planner = shared_planner(one)
+    assert shared_planner(other) is planner
+    wider = shared_planner(free_space(paper.boundary, paper.obstacles, 0.25))
+    assert wider is not planner
+    assert np.array_equal(wider._xy, DetourPlanner(free_space(paper.boundary, paper.obstacles,
+                                                              0.25))._xy)

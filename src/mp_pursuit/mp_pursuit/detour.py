@@ -17,6 +17,8 @@ leaves the vertex into the free side of its corner, stays in it. GEOS judges onl
 others (touching, collinear, doubtful), so the answers are GEOS's own.
 """
 
+from collections import OrderedDict
+import threading
 from typing import Optional, Sequence
 
 import numpy as np
@@ -27,6 +29,30 @@ from shapely.geometry.base import BaseGeometry
 
 Disc = tuple[float, float, float]
 """(x, y, clearance): a segment must stay at least clearance from (x, y)."""
+
+
+_SHARED: OrderedDict = OrderedDict()
+"""Recently built planners by their free space's WKB: the pursuers of one run in one process
+(the runner, a benchmark's job) with the same platform radius have equal free spaces, and a
+planner is not changed by its queries."""
+_SHARED_SIZE = 8
+_SHARED_LOCK = threading.Lock()
+
+
+def shared_planner(free: BaseGeometry) -> 'DetourPlanner':
+    """Return a :class:`DetourPlanner` of ``free``, the one already built for an equal one."""
+    key = shapely.to_wkb(free)
+    with _SHARED_LOCK:
+        hit = _SHARED.get(key)
+        if hit is not None:
+            _SHARED.move_to_end(key)
+            return hit
+    planner = DetourPlanner(free)
+    with _SHARED_LOCK:
+        _SHARED[key] = planner
+        while len(_SHARED) > _SHARED_SIZE:
+            _SHARED.popitem(last=False)
+    return planner
 
 
 class DetourPlanner:
@@ -85,6 +111,11 @@ class DetourPlanner:
         robot may back out, and a goal next to a robot stays reachable.
         """
         start, goal = tuple(map(float, start)), tuple(map(float, goal))
+        # A segment the free space covers has both ends in it: an end outside (a goal in an
+        # obstacle, as an interception point may be) has no leg, so no route. One point test
+        # instead of a search that finds none; the answer is the same.
+        if not shapely.covers(self._geom, shapely.points([start, goal])).all():
+            return None
         discs = np.array(blocked, dtype=float).reshape(-1, 3)
         first, last = _relaxed(discs, start), _relaxed(discs, goal)
         direct = np.minimum(first, last)

@@ -29,7 +29,7 @@ from mp_pursuit.controllers import (
     pure_pursuit,
     track_target,
 )
-from mp_pursuit.detour import DetourPlanner
+from mp_pursuit.detour import DetourPlanner, shared_planner
 from mp_pursuit.intercept import path_points, Status
 
 SEPARATION = 0.15
@@ -240,7 +240,7 @@ class Pursuer:
     def _detour(self, s: UnicycleState, goal) -> tuple[float, float, list]:
         """Go around obstacles: the shortest route to the goal in C_free, off the robots."""
         if self._detours is None:
-            self._detours = DetourPlanner(self._free)
+            self._detours = shared_planner(self._free)
         # Not between two robots either: a gap the platforms cannot pass is no route.
         need = self.spec.platform_radius + SEPARATION
         route = self._detours.route((s.x, s.y), goal, [(x, y, need + r)
