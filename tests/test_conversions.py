@@ -65,6 +65,19 @@ def test_odometry_round_trip(x, y, th, v, w, t):
     assert abs(math.remainder(s.theta - th, 2 * math.pi)) < 1e-9
 
 
+@given(st.lists(st.tuples(coord, coord, angle), max_size=8), stamp)
+def test_team_poses_round_trip_as_each_odometry_does(team, t):
+    states = [UnicycleState(x, y, th, 0.5, -0.25) for x, y, th in team]
+    msg = wire(cv.poses_to_msg(t, states))
+    assert msg.header.frame_id == names.MAP_FRAME
+    t2, poses = cv.poses_from_msg(msg)
+    assert t2 == cv.time_from_msg(msg.header.stamp) and len(poses) == len(states)
+    for (x, y, th), s in zip(poses, states):
+        # The same values, to the bit, as the pursuer's own odometry gives.
+        t3, odom = cv.state_from_odometry(wire(cv.odometry_from_state(s, t, 'base_link')))
+        assert (t3, x, y, th) == (t2, odom.x, odom.y, odom.theta)
+
+
 @given(stamp, st.integers(0, 50), coord, coord, positive, st.floats(-0.5, 0.5), positive)
 def test_detection_round_trip(t, sensor, x, y, sxx, rho, syy):
     sxy = rho * math.sqrt(sxx * syy)
@@ -209,6 +222,8 @@ def test_deferred_messages_read_back_what_the_messages_do(data):
     cases = [(cv.clock_msg, (t,), cv.clock_time, ()),
              (cv.twist_to_msg, (d(weird), d(weird)), cv.twist_from_msg, ()),
              (cv.odometry_from_state, (state, t, 'base_link'), cv.state_from_odometry, ()),
+             (cv.poses_to_msg, (t, [state, UnicycleState(d(weird), d(weird), d(weird))]),
+              cv.poses_from_msg, ()),
              (cv.detection_to_msg, (det,), cv.detection_from_msg, (det.sensor,)),
              (cv.target_to_msg, (target,), cv.target_from_msg, ()),
              (cv.capture_to_msg, (Capture(t, target.target_id, 2, target.x, target.y),

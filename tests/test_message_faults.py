@@ -98,7 +98,7 @@ def test_tracks_stay_correct_and_state_never_rolls_back(drop):
     assert sum(link.lost.values()) > 0.8 * drop * sum(link.published.values())
     assert not rollbacks
     # The ports saw late messages (overtaken through the jitter) and refused them.
-    assert {'pursuer_0/odom: odometry', 'pursuer_1/odom: odometry'} <= stale
+    assert {'pursuer_0/odom: odometry', 'pursuers/poses: poses'} <= stale
     # Every confirmed track is a target, one track per target, and both were caught.
     assert len(run.confirmed) == len(run.targets) == 2
     for t, x, y in run.confirmed.values():
@@ -108,6 +108,10 @@ def test_tracks_stay_correct_and_state_never_rolls_back(drop):
 
 def odom(t: float, x: float):
     return cv.odometry_from_state(UnicycleState(x, 1.0, 0.0), t, 'pursuer_0/base_link')
+
+
+def poses(sc, t: float, x: float):
+    return cv.poses_to_msg(t, [UnicycleState(x, 1.0, 0.0)] * len(sc.pursuers))
 
 
 def track(t: float, x: float):
@@ -120,10 +124,10 @@ def test_the_ports_keep_the_newest_state():
     planner = PlannerPorts(sc)
     for t, x in ((2.0, 5.0), (1.0, 3.0)):  # the older one arrives last
         pursuit.take(names.pursuer_topic(0, names.ODOM), odom(t, x))
-        pursuit.take(names.pursuer_topic(1, names.ODOM), odom(t, x))
+        pursuit.take(names.PURSUER_POSES, poses(sc, t, x))
         pursuit.take(names.TRACKS_CONFIRMED, track(t, x))
         pursuit.take(names.pursuer_topic(0, names.PLAN), cv.path_to_msg(t, [(x, 2.0)]))
-        planner.take(names.pursuer_topic(0, names.ODOM), odom(t, x))
+        planner.take(names.PURSUER_POSES, poses(sc, t, x))
         planner.take(names.TRACKS_PARTIAL, track(t, x))
     assert pursuit.refused.count == 4 and planner.refused.count == 2
     inputs = pursuit._inputs

@@ -1,6 +1,6 @@
 """The planner node, launch-free: scripted poses and tracks in lockstep, decisions out.
 
-The test is the sim and the tracker: it publishes every pursuer's odometry, tracks, event
+The test is the sim and the tracker: it publishes the team's poses, tracks, event
 counts and captures, then ``tracker/step_done``, and reads the planner's modes, targets and
 plans once the planner has said it finished the step.
 """
@@ -8,6 +8,7 @@ plans once the planner has said it finished the step.
 import math
 
 from conftest import spin_until
+from geometry_msgs.msg import PoseArray
 from nav_msgs.msg import Odometry, Path
 import pytest
 from rclpy.executors import SingleThreadedExecutor
@@ -39,8 +40,7 @@ class Script:
         self.planner = PlannerNode(context=ctx, parameter_overrides=[
             Parameter('scenario', value=scenario), Parameter('lockstep', value=True)])
         node = self.node = Node('script', context=ctx)
-        self.odom = [node.create_publisher(Odometry, names.pursuer_topic(i, names.ODOM),
-                                           qos.SENSOR_STREAM) for i in range(self.n)]
+        self.team = node.create_publisher(PoseArray, names.PURSUER_POSES, qos.SENSOR_STREAM)
         self.captures = [node.create_publisher(Odometry, names.pursuer_topic(
             i, names.CAPTURES), qos.EVENTS) for i in range(self.n)]
         self.partial = node.create_publisher(Odometry, names.TRACKS_PARTIAL,
@@ -80,8 +80,7 @@ class Script:
         return [UnicycleState(p.x, p.y, p.theta) for p in self.sc.pursuers]
 
     def step(self, t: float, partial=(), confirmed=(), events=None, captures=()) -> None:
-        for i, s in enumerate(self.poses()):
-            self.odom[i].publish(cv.odometry_from_state(s, t, names.pursuer_base_frame(i)))
+        self.team.publish(cv.poses_to_msg(t, self.poses()))
         for tr in partial:
             self.partial.publish(cv.track_to_msg(tr))
         for tr in confirmed:

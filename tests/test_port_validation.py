@@ -33,6 +33,17 @@ SC = load_scenario('paper')
 NAN, INF = math.nan, math.inf
 
 
+def poses(t, replaced=None, orientation_w=None):
+    """Return the team's poses where the scenario starts them, some ``replaced`` ({i: state})."""
+    states = [UnicycleState(p.x, p.y, p.theta) for p in SC.pursuers]
+    for i, s in (replaced or {}).items():
+        states[i] = s
+    msg = cv.poses_to_msg(t, states)
+    if orientation_w is not None:
+        msg.poses[-1].orientation.w = orientation_w
+    return msg
+
+
 def detection(t, x, y, cov=(0.0025, 0.0, 0.0, 0.0025)):
     return cv.detection_to_msg(Detection(t, 0, x, y, cov))
 
@@ -136,17 +147,16 @@ def test_planner_refuses_malformed_tracks_events_and_poses():
         (names.TRACKS_PARTIAL, track(y=-INF)),
         (names.TRACK_EVENTS, Int32MultiArray(data=[0, 1, 2])),
         (names.TRACK_EVENTS, Int32MultiArray(data=[0, -1])),
-        (names.pursuer_topic(0, names.ODOM),
-         cv.odometry_from_state(UnicycleState(NAN, 1.0, 0.0), 1.0, 'x')),
+        (names.PURSUER_POSES, poses(1.0, {0: UnicycleState(NAN, 1.0, 0.0)})),
+        (names.PURSUER_POSES, poses(1.0, orientation_w=NAN)),
+        (names.PURSUER_POSES, cv.poses_to_msg(1.0, [UnicycleState(1.0, 1.0, 0.0)])),
         (names.pursuer_topic(1, names.CAPTURES), track(frame='target_')),
     ]
     for topic, msg in bad:
         ports.take(topic, msg)
     assert ports.refused.count == len(bad)
     assert ports._inputs.tracks == [] and ports._inputs.poses == {}
-    for i, p in enumerate(SC.pursuers):
-        ports.take(names.pursuer_topic(i, names.ODOM), cv.odometry_from_state(
-            UnicycleState(p.x, p.y, p.theta), 1.0, 'x'))
+    ports.take(names.PURSUER_POSES, poses(1.0))
     box = ports.step(1.0)  # replans (the first decision) without crashing
     assert box and ports.last is not None and ports.refused.count == len(bad)
 
@@ -159,8 +169,8 @@ def test_pursuit_refuses_malformed_inputs():
         (names.TRACKS_CONFIRMED, track(frame='bogus')),
         (names.TRACKS_CONFIRMED, track(x=NAN)),
         (ports.odom_topic, cv.odometry_from_state(UnicycleState(8.0, INF, 0.0), 1.0, 'x')),
-        (names.pursuer_topic(1, names.ODOM),
-         cv.odometry_from_state(UnicycleState(4.0, 3.0, NAN), 1.0, 'x')),
+        (names.PURSUER_POSES, poses(1.0, {1: UnicycleState(4.0, 3.0, NAN)})),
+        (names.PURSUER_POSES, cv.poses_to_msg(1.0, [])),
         (names.pursuer_topic(0, names.PLAN), plan),
         (names.pursuer_topic(0, names.TARGET), Int32(data=-7)),
     ]

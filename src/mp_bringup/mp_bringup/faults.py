@@ -27,8 +27,8 @@ from typing import Any, Sequence
 
 from mp_msgs_py.config import param, StageConfig
 
-FAULTED_TOPICS = ('pursuer_*/detections', 'pursuer_*/odom')
-"""What :class:`FaultyLink` faults unless told otherwise: every sensor and odometry stream."""
+FAULTED_TOPICS = ('pursuer_*/detections', 'pursuer_*/odom', 'pursuers/poses')
+"""What :class:`FaultyLink` faults unless told otherwise: every sensor and pose stream."""
 
 
 @dataclass(frozen=True)

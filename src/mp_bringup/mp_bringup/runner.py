@@ -74,8 +74,8 @@ class Bus:
 
     def __init__(self, stages: list[Any], link: Optional[FaultyLink] = None,
                  keep: Optional[Callable[[str], bool]] = None):
-        # Each subscriber's bound take, by topic: a 20-pursuer step delivers some 400
-        # odometries, so neither the method nor a topic's absolute name is looked up anew.
+        # Each subscriber's bound take, by topic: a 20-pursuer step delivers some 60
+        # messages, so neither the method nor a topic's absolute name is looked up anew.
         self._readers: dict[str, list[Callable[[str, Any], None]]] = defaultdict(list)
         for stage in stages:
             for topic in stage.subscriptions:

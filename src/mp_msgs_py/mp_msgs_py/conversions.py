@@ -31,6 +31,8 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import (
     PointStamped,
+    Pose,
+    PoseArray,
     PoseStamped,
     PoseWithCovarianceStamped,
     Quaternion,
@@ -115,8 +117,8 @@ def build(encoder: Callable[..., Any], *args: Any) -> Any:
 def read(msg: Any, fn: Callable[..., Any], *extra: Any) -> Any:
     """Return ``fn(msg, *extra)`` for a pure ``fn``, once per message of the runner."""
     if type(msg) is Deferred:
-        # Most reads are of a value another reader computed (every pursuer reads every
-        # odometry): one lookup here, without the method call.
+        # Most reads are of a value another reader computed (every pursuit and the planner
+        # read the team's poses): one lookup here, without the method call.
         if not extra:
             value = msg._read.get(fn, _UNREAD)
             if value is not _UNREAD:
@@ -237,6 +239,28 @@ def state_from_odometry(msg: Odometry) -> tuple[float, UnicycleState]:
     p = msg.pose.pose.position
     state = UnicycleState(p.x, p.y, quaternion_to_yaw(msg.pose.pose.orientation), v, w)
     return time_from_msg(msg.header.stamp), state
+
+
+def poses_to_msg(stamp: float, states: Sequence[UnicycleState]) -> PoseArray:
+    """Return every pursuer's pose as a PoseArray in the map frame (pose i: pursuer i's)."""
+    msg = PoseArray()
+    msg.header.stamp = time_to_msg(stamp)
+    msg.header.frame_id = names.MAP_FRAME
+    for s in states:
+        pose = Pose()
+        pose.position.x = float(s.x)
+        pose.position.y = float(s.y)
+        pose.orientation = yaw_to_quaternion(s.theta)
+        msg.poses.append(pose)
+    return msg
+
+
+def poses_from_msg(msg: PoseArray) -> tuple[float, list[tuple[float, float, float]]]:
+    """Return ``(stamp, [(x, y, theta), ...])`` of a PoseArray (pose i: pursuer i's)."""
+    if type(msg) is Deferred:
+        return msg.read(poses_from_msg)
+    return time_from_msg(msg.header.stamp), [
+        (p.position.x, p.position.y, quaternion_to_yaw(p.orientation)) for p in msg.poses]
 
 
 def detection_to_msg(det: Detection) -> PoseWithCovarianceStamped:
@@ -445,6 +469,11 @@ def _odometry_round_trip(state: UnicycleState, stamp: float, _frame: str
                                            float(state.w))
 
 
+def _poses_round_trip(stamp: float, states: Sequence[UnicycleState]
+                      ) -> tuple[float, list[tuple[float, float, float]]]:
+    return wire_time(stamp), [(float(s.x), float(s.y), _wire_yaw(s.theta)) for s in states]
+
+
 def _detection_round_trip(det: Detection, sensor: int) -> Detection:
     xx, xy, _, yy = det.covariance
     return Detection(wire_time(det.stamp), sensor, float(det.x), float(det.y),
@@ -488,6 +517,7 @@ _ROUND_TRIPS: dict[tuple[Callable, Callable], Callable] = {
     (clock_msg, clock_time): wire_time,
     (twist_to_msg, twist_from_msg): lambda v, w: (float(v), float(w)),
     (odometry_from_state, state_from_odometry): _odometry_round_trip,
+    (poses_to_msg, poses_from_msg): _poses_round_trip,
     (detection_to_msg, detection_from_msg): _detection_round_trip,
     (target_to_msg, target_from_msg): _target_round_trip,
     (track_to_msg, track_from_msg): _track_round_trip,
@@ -505,6 +535,15 @@ _DECODERS = {decoder for _, decoder in _ROUND_TRIPS} | {capture_from_msg}
 def checked_odometry(msg: Odometry) -> tuple[float, UnicycleState]:
     """Return an odometry's ``(stamp, state)`` (ValueError when not a valid state)."""
     return validation.odometry(*state_from_odometry(msg))
+
+
+def checked_poses(msg: PoseArray) -> tuple[float, list[UnicycleState]]:
+    """Return the team's ``(stamp, poses)``, each a state at rest (ValueError when not valid).
+
+    Poses only: a PoseArray has no twist, so ``v`` and ``w`` are 0.
+    """
+    t, poses = validation.poses(*poses_from_msg(msg))
+    return t, [UnicycleState(x, y, theta) for x, y, theta in poses]
 
 
 def checked_track(msg: Odometry) -> TrackEstimate:

@@ -24,6 +24,10 @@ INTERCEPT_PATH = 'intercept_path'
 TRACKS_PARTIAL = 'tracks/partial'
 TRACKS_CONFIRMED = 'tracks/confirmed'
 TRACK_EVENTS = 'tracks/events'
+PURSUER_POSES = 'pursuers/poses'
+"""geometry_msgs/PoseArray in ``map``, every step: pose i is pursuer i's, the same poses as
+the odometries. What the other stages read of the team: one message a step to each reader
+instead of one odometry per pursuer."""
 GROUND_TRUTH_TARGETS = 'ground_truth/targets'
 TARGET_EXITS = 'ground_truth/exits'
 WORLD_MARKERS = 'markers/world'

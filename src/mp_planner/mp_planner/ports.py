@@ -1,4 +1,4 @@
-"""The planner stage's topics: poses, captures, tracks in; plans, modes, targets out.
+"""The planner stage's topics: the team's poses, captures, tracks in; plans, modes, targets out.
 
 Per pursuer: ``plan`` (nav_msgs/Path, at every replan while it does not pursue), ``mode``
 (std_msgs/String: detect, observe, pursue) and ``target`` (std_msgs/Int32, -1: none), both
@@ -13,6 +13,7 @@ semidefinite covariances); a message that fails is dropped and counted (``refuse
 from typing import Any, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseArray
 from nav_msgs.msg import Odometry, Path
 from std_msgs.msg import Int32, Int32MultiArray, String
 
@@ -37,10 +38,9 @@ class PlannerPorts:
         self.stage = PlannerStage(scenario, config)
         n = len(scenario.pursuers)
         self._n = n
-        self._odom = {names.pursuer_topic(i, names.ODOM): i for i in range(n)}
         self._captures = {names.pursuer_topic(i, names.CAPTURES): i for i in range(n)}
         self.subscriptions = [
-            *(Topic(t, Odometry, qos.SENSOR_STREAM) for t in self._odom),
+            Topic(names.PURSUER_POSES, PoseArray, qos.SENSOR_STREAM),
             *(Topic(t, Odometry, qos.EVENTS) for t in self._captures),
             Topic(names.TRACKS_PARTIAL, Odometry, qos.SENSOR_STREAM),
             Topic(names.TRACKS_CONFIRMED, Odometry, qos.SENSOR_STREAM),
@@ -62,10 +62,11 @@ class PlannerPorts:
     def take(self, topic: str, msg: Any) -> None:
         """Take a pose, a capture, a track estimate or the event counts, if usable."""
         try:
-            if topic in self._odom:
-                stamp, pose = cv.read(msg, cv.checked_odometry)
-                self._latest.check(topic, 'odometry', stamp)
-                self._inputs.poses[self._odom[topic]] = pose
+            if topic == names.PURSUER_POSES:
+                stamp, poses = cv.read(msg, cv.checked_poses)
+                validation.team_size('poses', poses, self._n)
+                self._latest.check(topic, 'poses', stamp)
+                self._inputs.poses = dict(enumerate(poses))
             elif topic in self._captures:
                 self._inputs.captures.append(validation.capture(
                     cv.capture_from_msg(msg, self._captures[topic])))

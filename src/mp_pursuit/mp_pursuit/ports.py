@@ -1,4 +1,4 @@
-"""The pursuit stage's topics (one pursuer): odometry, plan, target, tracks in; cmd_vel out.
+"""The pursuit stage's topics (one pursuer): odometry, poses, plan, target, tracks in; cmd_vel out.
 
 Names are relative to the run's namespace (``pursuer_<i>/odom``, ``tracks/confirmed``); the
 node, which lives in ``pursuer_<i>``, resolves them (:func:`resolve`). Besides ``cmd_vel``
@@ -11,7 +11,7 @@ dropped and counted (``refused``).
 
 from typing import Any, Optional
 
-from geometry_msgs.msg import PointStamped, Twist
+from geometry_msgs.msg import PointStamped, PoseArray, Twist
 from nav_msgs.msg import Odometry, Path
 from std_msgs.msg import Int32
 
@@ -40,8 +40,7 @@ class PursuitPorts:
         self._plan, self._target = own(index, names.PLAN), own(index, names.TARGET)
         self._point, self._path = own(index, names.INTERCEPT_POINT), own(index,
                                                                          names.INTERCEPT_PATH)
-        self._others = {own(j, names.ODOM): j for j in range(len(scenario.pursuers))
-                        if j != index}
+        self._index, self._n = index, len(scenario.pursuers)
         self.subscriptions = [
             Topic(self.odom_topic, Odometry, qos.SENSOR_STREAM),
             Topic(self._plan, Path, qos.LATCHED_STATE),
@@ -49,7 +48,8 @@ class PursuitPorts:
             Topic(names.TRACKS_CONFIRMED, Odometry, qos.SENSOR_STREAM),
             # A strategy may pursue a partial track (one whose line is already tight).
             Topic(names.TRACKS_PARTIAL, Odometry, qos.SENSOR_STREAM),
-            *(Topic(t, Odometry, qos.SENSOR_STREAM) for t in self._others)]
+            # The other robots' poses (one message a step, not their n - 1 odometries).
+            Topic(names.PURSUER_POSES, PoseArray, qos.SENSOR_STREAM)]
         self.publications = [Topic(self.cmd_topic, Twist, qos.COMMAND),
                              Topic(self._point, PointStamped, qos.LATCHED_STATE),
                              Topic(self._path, Path, qos.LATCHED_STATE)]
@@ -61,14 +61,16 @@ class PursuitPorts:
         self._latest = validation.Latest()
 
     def take(self, topic: str, msg: Any) -> None:
-        """Take odometry (own or another robot's), a plan, a target or a track, if usable."""
+        """Take the odometry, the team's poses, a plan, a target or a track, if usable."""
         try:
-            # Another robot's odometry first: the most of what a pursuit takes (n - 1 a step).
-            other = self._others.get(topic)
-            if other is not None:
-                stamp, pose = cv.read(msg, cv.checked_odometry)
-                self._latest.check(topic, 'odometry', stamp)
-                self._inputs.others[other] = pose
+            if topic == names.PURSUER_POSES:
+                stamp, poses = cv.read(msg, cv.checked_poses)
+                validation.team_size('poses', poses, self._n)
+                self._latest.check(topic, 'poses', stamp)
+                others = self._inputs.others
+                for j, pose in enumerate(poses):
+                    if j != self._index:
+                        others[j] = pose
             elif topic == self.odom_topic:
                 odom = cv.read(msg, cv.checked_odometry)
                 self._latest.check(topic, 'odometry', odom[0])

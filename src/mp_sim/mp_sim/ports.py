@@ -2,7 +2,7 @@
 
 from typing import Any
 
-from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped, Twist
+from geometry_msgs.msg import PointStamped, PoseArray, PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 
@@ -35,6 +35,7 @@ class SimPorts:
             Topic(names.CLOCK, Clock, qos.CLOCK),
             *(Topic(names.pursuer_topic(i, leaf), kind, profile)
               for leaf, kind, profile in per for i in range(n)),
+            Topic(names.PURSUER_POSES, PoseArray, qos.SENSOR_STREAM),
             Topic(names.GROUND_TRUTH_TARGETS, Odometry, qos.SENSOR_STREAM),
             Topic(names.TARGET_EXITS, Odometry, qos.EVENTS)]
         # Named once: a step publishes every pursuer's odometry.
@@ -77,6 +78,7 @@ class SimPorts:
         odometry = cv.odometry_from_state
         box += [(topic, enc(odometry, s, t, frame))
                 for topic, s, frame in zip(self._odom_topics, out.pursuers, self._frames)]
+        box.append((names.PURSUER_POSES, enc(cv.poses_to_msg, t, out.pursuers)))
         box += [(names.GROUND_TRUTH_TARGETS, enc(cv.target_to_msg, s)) for s in out.targets]
         box += [(names.pursuer_topic(d.sensor, names.DETECTIONS), enc(cv.detection_to_msg, d))
                 for d in out.detections]

@@ -207,7 +207,7 @@ class SimNode(Node):
             if absent or self._done_pub.get_subscription_count() == 0:
                 missing.append(f'lockstep stages ({", ".join(absent) or names.SIM_STEP_DONE})')
             elif len(set(odom)) > 1:
-                # Every stage listens to every pursuer's odometry: some are still joining.
+                # Each pursuit and the recorder read their pursuer's odometry: some still join.
                 missing.append(f'the same subscribers on every odom topic (now {odom})')
             if missing or graph != self._graph_seen:
                 self._graph_seen, self._stages_seen = graph, now
