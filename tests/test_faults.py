@@ -148,7 +148,7 @@ def test_a_pursuit_stopped_past_the_lockstep_timeout_makes_a_degraded_run(tmp_pa
 @pytest.mark.parametrize('node, late', [('pursuit_3', [3]), ('planner', [0, 1, 2, 3, 4])])
 def test_a_killed_stage_is_restarted_and_the_run_still_catches(tmp_path, ros_domain, node,
                                                                   late):
-    # pursuer_3 catches target_0 at 41.65 s in the default run; the node is killed outright
+    # pursuer_3 catches target_0 at 37.85 s in the default run; the node is killed outright
     # once t >= 15 s, long before. Without the planner every pursuit waits for it. A
     # restarted planner has lost what it had planned, so the capture may come later.
     proc, out, stdout = launch(tmp_path, ros_domain, '--scenario',

@@ -50,9 +50,9 @@ from mp_msgs_py.scenario import load_scenario, scenario_path
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 DURATION = 56.0
-"""Simulated seconds of the default scenario kept: both captures (41.65 s, 54.65 s) are in."""
+"""Simulated seconds of the default scenario kept: both captures (37.85 s, 54.55 s) are in."""
 CUT_AT = 37.0
-"""Sim time after which the link is cut (pursuer_3 drives to its capture from 35.4 s on)."""
+"""Sim time after which the link is cut (pursuer_3 is closing on target_0, caught at 37.85 s)."""
 CUT_FOR = 4.0
 """Wall seconds the link stays down."""
 ADDRESSES = ('10.231.0.1', '10.231.0.2')

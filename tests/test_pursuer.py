@@ -326,6 +326,39 @@ def test_it_goes_around_an_obstacle_to_capture():
     assert entered > straight + 1.0  # later than over the obstacle (chase: no contact)
 
 
+@pytest.mark.parametrize('law', LAWS)
+def test_a_goal_in_an_obstacle_is_waited_for_or_met_at_the_nearest_free_point(law):
+    """A target standing on obstacle 0: no route to it; wait stands, nearest_free goes near.
+
+    The point of C_free nearest the target is computed here from the geometry (GEOS's
+    distance), independently of the controller; the robot must end within its waypoint
+    tolerance and the inside margin of it, without touching anything on the way.
+    """
+    from mp_msgs_py.workspace import free_space
+    from mp_pursuit.pursuer import INSIDE_MARGIN
+    sc = SCENARIOS['paper']
+    target = (5.0, 1.6)  # obstacle 0's centre
+    free = free_space(sc.boundary, sc.obstacles, RHO)
+    gap = free.distance(Point(target))
+    assert gap > 0.3
+    ends = {}
+    for blocked in ('wait', 'nearest_free'):
+        p = make_pursuer('paper', law=law, blocked_goal=blocked)
+        p.target = 3
+        s = UnicycleState(6.5, 3.2, math.pi)
+        for k in range(800):
+            t = at_step(k)
+            p.set_track(TrackEstimate(3, t, *target, 0.0, 0.0))
+            cmd = p.command(t, t, s)
+            assert hit_on_the_way('paper', s, cmd.v, cmd.w) is None
+            s = moved(s, cmd.v, cmd.w)
+        ends[blocked] = s
+    assert (ends['wait'].x, ends['wait'].y) == (6.5, 3.2)  # stood where it was
+    end = ends['nearest_free']
+    assert math.dist((end.x, end.y), target) <= gap + INSIDE_MARGIN + \
+        PursuitConfig().waypoint_tolerance + 1e-6
+
+
 # --- Watchdogs --------------------------------------------------------------------------------
 
 @pytest.mark.parametrize('odom_timeout', [0.25, 0.5, 2.0])

@@ -119,8 +119,10 @@ def test_pure_pursuit_catches_a_target_in_the_world():
         if out.t >= e.t_enter:
             heading = math.atan2(y - state.y, x - state.x)
             if math.hypot(x - state.x, y - state.y) > PursuitConfig().handover and \
-                    cmd.intercept is not None and len(cmd.intercept[2]) == 2:
-                # far and in the open: full speed, turning towards where the target is
+                    cmd.intercept is not None and len(cmd.intercept[2]) == 2 and \
+                    cmd.intercept[2][-1] == (x, y):
+                # far and in the open (straight at the target, not at the point of C_free
+                # nearest one still outside S): full speed, turning towards where it is
                 err = math.remainder(heading - state.theta, 2 * math.pi)
                 assert cmd.v == pytest.approx(sc.pursuers[2].v_max)
                 assert cmd.w * err >= 0.0

@@ -51,6 +51,14 @@ STRATEGIES = {s.name: s for s in (
     Strategy('catch-confirmed', 'ablation: catch, but a track is pursued only once confirmed '
              '(k_confirm events), as the paper does',
              {'planner': {'strategy': 'catch', 'pursue_events': 3}}),
+    Strategy('paper-wait', "ablation: the paper's method, but a pursuer whose interception "
+             'point is outside C_free waits for it to come free instead of driving to the '
+             'nearest point of C_free (what the pursuit did before blocked_goal)',
+             {'planner': {'strategy': 'paper'}, 'pursuit': {'blocked_goal': 'wait'}}),
+    Strategy('catch-wait', 'ablation: catch, but a pursuer whose interception point is '
+             'outside C_free waits for it to come free instead of driving to the nearest '
+             'point of C_free', {'planner': {'strategy': 'catch'},
+                                 'pursuit': {'blocked_goal': 'wait'}}),
     Strategy('clairvoyant', "bound: every target's line known at its entry; pursuers "
              'assigned to sequences of targets to maximise captures', bound='assignment'),
     Strategy('entry-bound', 'bound: a target counts when some pursuer, leaving its initial '

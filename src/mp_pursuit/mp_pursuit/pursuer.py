@@ -16,6 +16,8 @@ from typing import Optional, Sequence
 
 import shapely
 from shapely.geometry import Polygon
+from shapely.geometry.base import BaseGeometry
+import shapely.ops
 
 from mp_msgs_py import names
 from mp_msgs_py.config import param, StageConfig
@@ -34,6 +36,8 @@ from mp_pursuit.intercept import path_points, Status
 
 SEPARATION = 0.15
 """Clearance (m) kept between platforms, beyond their radii."""
+INSIDE_MARGIN = 0.02
+"""How far inside C_free (m) the point nearest an outside goal is taken."""
 
 
 @dataclass(frozen=True)
@@ -65,6 +69,12 @@ class PursuitConfig(StageConfig):
         're-solved every step) or pure_pursuit (full speed at where the track is now, around '
         'obstacles: the greedy baseline); both track the target within handover',
         choices=('intercept', 'pure_pursuit'))
+    blocked_goal: str = param(
+        'nearest_free', 'Where to drive when the point to reach (the interception point, or '
+        'the track for pure_pursuit) is outside C_free, in an obstacle or its margin: '
+        'nearest_free (the point of C_free nearest to it, there to meet the target as it '
+        'comes out) or wait (stand until it is in C_free again); the paper leaves this open',
+        choices=('wait', 'nearest_free'), read_only=False)
 
     def period(self, step: float) -> float:
         """Return the time one command is applied for, given the scenario's ``step``."""
@@ -101,6 +111,7 @@ class Pursuer:
         shapely.prepare(self._free)
         shapely.prepare(self._workspace)
         self._detours: Optional[DetourPlanner] = None  # built on the first detour
+        self._inner: Optional[BaseGeometry] = None  # C_free shrunk, built when first needed
         self.plan: list[tuple[float, float]] = []
         self._plan_stamp = -math.inf
         self.target = names.NO_TARGET
@@ -237,14 +248,33 @@ class Pursuer:
         v, w = pure_pursuit(s.x, s.y, s.theta, est, self.limits)
         return Command(v, w, intercept=(est.x, est.y, [(s.x, s.y), (est.x, est.y)]))
 
+    def _nearest_free(self, goal) -> Optional[tuple[float, float]]:
+        """Return the point of C_free nearest to ``goal`` if it is outside, else None.
+
+        Taken a little inside (``INSIDE_MARGIN``), so that the route's last leg, which
+        ends there, is not judged on the boundary's rounding.
+        """
+        point = shapely.points(goal)
+        if shapely.covers(self._free, point):
+            return None
+        if self._inner is None:
+            inner = self._free.buffer(-INSIDE_MARGIN)
+            self._inner = inner if not inner.is_empty else self._free
+        near, _ = shapely.ops.nearest_points(self._inner, point)
+        return float(near.x), float(near.y)
+
     def _detour(self, s: UnicycleState, goal) -> tuple[float, float, list]:
         """Go around obstacles: the shortest route to the goal in C_free, off the robots."""
         if self._detours is None:
             self._detours = shared_planner(self._free)
         # Not between two robots either: a gap the platforms cannot pass is no route.
         need = self.spec.platform_radius + SEPARATION
-        route = self._detours.route((s.x, s.y), goal, [(x, y, need + r)
-                                                        for x, y, r in self.others.values()])
+        blocked = [(x, y, need + r) for x, y, r in self.others.values()]
+        route = self._detours.route((s.x, s.y), goal, blocked)
+        if route is None and self.config.blocked_goal == 'nearest_free':
+            near = self._nearest_free(goal)
+            if near is not None:
+                route = self._detours.route((s.x, s.y), near, blocked)
         if route is None:
             return 0.0, 0.0, [(s.x, s.y)]
         self._goal = route[0]  # what avoidance steers towards, too
