@@ -25,7 +25,7 @@ def test_a_long_run_keeps_its_tracks_and_memory_bounded():
     sc = build_scenario(scenario_tree(family, 3, optimised_poses(SUITES['default'].family)))
     detections: list[float] = []
     last_seen: dict[int, float] = {}  # target -> last time in S
-    worst = {'live': 0, 'seen': 0, 'excess': 0}
+    worst = {'live': 0, 'seen': 0, 'excess': 0, 'window': 0}
     stale = []
     stages: dict = {}
     support_max = 120.0  # the tracker's longest life without support (TrackerConfig)
@@ -45,13 +45,15 @@ def test_a_long_run_keeps_its_tracks_and_memory_bounded():
             worst['excess'] = max(worst['excess'], live - could)
             window = len(detections) - bisect_left(detections, t - 1.5 * REPEATS_KEPT - 0.1)
             worst['seen'] = max(worst['seen'], len(tr._seen) - window)
+            worst['window'] = max(worst['window'], window)
         elif name.startswith('pursuit_'):
             timeout = PursuitConfig().track_timeout
             if any(t - e.stamp > timeout for e in ports.stage.pursuer.tracks.values()):
                 stale.append((t, name))
     run = run_in_process(sc, on_stage=watch, keep=lambda topic: topic.endswith('/captures'))
     assert len(last_seen) >= 12  # the run had many targets come and go
-    assert len(detections) > 800  # several times what the repeat window holds
+    # More than twice what the repeat window ever held: the run outgrew it.
+    assert len(detections) > 2 * worst['window'], (len(detections), worst['window'])
     assert worst['live'] >= 2 and worst['excess'] <= 0
     assert worst['seen'] <= 0  # only the repeat window's detections are remembered
     assert not stale
