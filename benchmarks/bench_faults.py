@@ -3,8 +3,9 @@
     .venv/bin/python benchmarks/bench_faults.py [--seeds N] [--scenarios M] [--workers W]
         [--figure docs/faults.png] [-p NODE.NAME=VALUE ...]
 
-Every run goes through :class:`mp_bringup.faults.FaultyLink` with detections and odometry
-(every ``pursuer_<i>/detections`` and ``pursuer_<i>/odom``) faulted, at each loss rate
+Every run goes through :class:`mp_bringup.faults.FaultyLink` with detections and poses
+(every ``pursuer_<i>/detections``, ``pursuer_<i>/odom`` and ``pursuers/poses``, from which
+the planner and the other robots' pursuits read a pursuer's pose) faulted, at each loss rate
 (0, 10, 20, 30, 50 %) in two series: loss alone, and loss with 0.2 s of jitter (which
 reorders: the sensors publish every 0.1 s, the odometry every 0.05 s) and 10 % duplicates.
 The runs: the default scenario with the seed of all noise changed (seeds 1..N, 2 targets

@@ -130,7 +130,7 @@ def test_the_bag_holds_every_topic(paper_run):
         names.GROUND_TRUTH_TARGETS, names.TARGET_EXITS, names.TRACKS_PARTIAL,
         names.TRACKS_CONFIRMED, names.TRACK_EVENTS, names.WORLD_MARKERS, names.SIM_MARKERS,
         names.TRACK_MARKERS, names.PLAN_MARKERS, names.SIM_STEP_DONE,
-        names.TRACKER_STEP_DONE, names.PLANNER_STEP_DONE))]
+        names.TRACKER_STEP_DONE, names.PLANNER_STEP_DONE, names.PURSUER_POSES))]
     per_pursuer = [f'/{names.pursuer_topic(i, t)}' for i in range(len(sc.pursuers)) for t in (
         names.CMD_VEL, names.ODOM, names.DETECTIONS, names.CAPTURES, names.COLLISIONS,
         names.PLAN, names.MODE, names.TARGET, names.INTERCEPT_POINT, names.INTERCEPT_PATH)]
@@ -138,7 +138,7 @@ def test_the_bag_holds_every_topic(paper_run):
     assert not missing
     # One message per step on the lockstep topics, from the first step to the last.
     for topic in (names.CLOCK, f'/{names.SIM_STEP_DONE}', f'/{names.TRACKER_STEP_DONE}',
-                  f'/{names.PLANNER_STEP_DONE}',
+                  f'/{names.PLANNER_STEP_DONE}', f'/{names.PURSUER_POSES}',
                   *(f'/{names.pursuer_topic(i, names.ODOM)}' for i in range(len(sc.pursuers)))):
         assert topics[topic] == steps, topic
     for i in range(len(sc.pursuers)):

@@ -132,7 +132,7 @@ def test_the_ports_keep_the_newest_state():
     assert pursuit.refused.count == 4 and planner.refused.count == 2
     inputs = pursuit._inputs
     assert inputs.odom[0] == 2.0 and inputs.odom[1].x == 5.0
-    assert inputs.others[1].x == 5.0
+    assert inputs.others[1].x == 5.0 and 0 not in inputs.others  # its own pose: odom's
     assert [tr.x for tr in inputs.tracks] == [5.0]
     assert inputs.plan == (2.0, [(5.0, 2.0)])
     assert planner._inputs.poses[0].x == 5.0

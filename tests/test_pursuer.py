@@ -6,6 +6,7 @@ the boundary, not the controller's grown C-obstacles); interception times come f
 brute-force minimum over time of test_intercept, not from the solver the controller uses.
 """
 
+import inspect
 import math
 from pathlib import Path
 import subprocess
@@ -21,7 +22,9 @@ from mp_msgs_py import names
 from mp_msgs_py.domain import TrackEstimate, UnicycleState
 from mp_msgs_py.kinematics import integrate_unicycle
 from mp_msgs_py.scenario import load_scenario
-from mp_pursuit.pursuer import Pursuer, PursuitConfig
+from mp_msgs_py.workspace import free_space
+from mp_pursuit.controllers import follow_waypoints
+from mp_pursuit.pursuer import INSIDE_MARGIN, NEAR_HYSTERESIS, Pursuer, PursuitConfig
 from mp_sim.collision import CollisionChecker, pursuer_hits
 
 SCENARIOS = {name: load_scenario(name) for name in ('paper', 'paper_open')}
@@ -326,37 +329,73 @@ def test_it_goes_around_an_obstacle_to_capture():
     assert entered > straight + 1.0  # later than over the obstacle (chase: no contact)
 
 
+def drive_at(p: Pursuer, s: UnicycleState, target_at, steps: int,
+             scenario: str = 'paper') -> UnicycleState:
+    """Drive ``p`` after a standing track at ``target_at(k)``, checking every step's arc."""
+    p.target = 3
+    for k in range(steps):
+        t = at_step(k)
+        p.set_track(TrackEstimate(3, t, *target_at(k), 0.0, 0.0))
+        cmd = p.command(t, t, s)
+        if scenario is not None:
+            assert hit_on_the_way(scenario, s, cmd.v, cmd.w) is None
+        s = moved(s, cmd.v, cmd.w)
+    return s
+
+
+# How close the robot comes to the point it drives to: follow_waypoints' own tolerance.
+REACHED = inspect.signature(follow_waypoints).parameters['tolerance'].default
+
+
 @pytest.mark.parametrize('law', LAWS)
 def test_a_goal_in_an_obstacle_is_waited_for_or_met_at_the_nearest_free_point(law):
     """A target standing on obstacle 0: no route to it; wait stands, nearest_free goes near.
 
-    The point of C_free nearest the target is computed here from the geometry (GEOS's
-    distance), independently of the controller; the robot must end within its waypoint
-    tolerance and the inside margin of it, without touching anything on the way.
+    The distance from the target to C_free is computed here from the geometry (GEOS's),
+    independently of the controller; the robot must end within that, the inside margin and
+    its waypoint tolerance of the target, without touching anything on the way.
     """
-    from mp_msgs_py.workspace import free_space
-    from mp_pursuit.pursuer import INSIDE_MARGIN
     sc = SCENARIOS['paper']
-    target = (5.0, 1.6)  # obstacle 0's centre
-    free = free_space(sc.boundary, sc.obstacles, RHO)
-    gap = free.distance(Point(target))
+    target = (4.9, 1.75)  # in obstacle 0, off its middle (one nearest point of C_free)
+    gap = free_space(sc.boundary, sc.obstacles, RHO).distance(Point(target))
     assert gap > 0.3
-    ends = {}
-    for blocked in ('wait', 'nearest_free'):
-        p = make_pursuer('paper', law=law, blocked_goal=blocked)
-        p.target = 3
-        s = UnicycleState(6.5, 3.2, math.pi)
-        for k in range(800):
-            t = at_step(k)
-            p.set_track(TrackEstimate(3, t, *target, 0.0, 0.0))
-            cmd = p.command(t, t, s)
-            assert hit_on_the_way('paper', s, cmd.v, cmd.w) is None
-            s = moved(s, cmd.v, cmd.w)
-        ends[blocked] = s
+    ends = {blocked: drive_at(make_pursuer('paper', law=law, blocked_goal=blocked),
+                              UnicycleState(6.5, 3.2, math.pi), lambda k: target, 800)
+            for blocked in ('wait', 'nearest_free')}
     assert (ends['wait'].x, ends['wait'].y) == (6.5, 3.2)  # stood where it was
     end = ends['nearest_free']
-    assert math.dist((end.x, end.y), target) <= gap + INSIDE_MARGIN + \
-        PursuitConfig().waypoint_tolerance + 1e-6
+    assert math.dist((end.x, end.y), target) <= gap + INSIDE_MARGIN + REACHED + 1e-6
+
+
+def test_a_goal_jittering_about_an_obstacle_middle_does_not_stall_the_robot():
+    """The target's estimate flips 2 mm about obstacle 0's middle every step.
+
+    Its nearest point of C_free flips between the obstacle's far sides with it; without
+    hysteresis the robot turned back and forth on the spot (it stopped 1.4 m away).
+    """
+    sc = SCENARIOS['paper']
+    middle = (5.0, 1.6)
+    gap = free_space(sc.boundary, sc.obstacles, RHO).distance(Point(middle))
+    end = drive_at(make_pursuer('paper'), UnicycleState(7.0, 1.6, math.pi),
+                   lambda k: (5.0, 1.6 + (0.002 if k % 2 else -0.002)), 400)
+    assert math.dist((end.x, end.y), middle) <= gap + INSIDE_MARGIN + REACHED + \
+        NEAR_HYSTERESIS
+
+
+def test_the_nearest_free_point_it_cannot_reach_gives_way_to_one_it_can():
+    """A wall splits S; the target stands in it, nearer the far side than the robot's."""
+    boundary = [(0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0)]
+    wall = [(-1.0, 4.5), (11.0, 4.5), (11.0, 5.5), (-1.0, 5.5)]
+    spec = SCENARIOS['paper'].pursuers[0]
+    p = Pursuer(spec, boundary, [wall], PursuitConfig(), STEP)
+    target = (5.0, 5.4)  # 0.1 m (plus the platform's margin) from the far side
+    free = free_space(boundary, [wall], spec.platform_radius)
+    mine = next(part for part in free.geoms if part.covers(Point(5.0, 2.0)))
+    gap = mine.distance(Point(target))
+    end = drive_at(p, UnicycleState(5.0, 2.0, math.pi / 2), lambda k: target, 400,
+                   scenario=None)
+    assert end.y < 4.5 - spec.platform_radius + 1e-9  # it stayed on its side
+    assert math.dist((end.x, end.y), target) <= gap + INSIDE_MARGIN + REACHED + 1e-6
 
 
 # --- Watchdogs --------------------------------------------------------------------------------

@@ -81,6 +81,7 @@ def test_contract_table_is_what_the_nodes_publish_with(ros_context, tmp_path):
     ('/clock', qos.CLOCK), ('/pursuer_3/odom', qos.SENSOR_STREAM),
     ('/run1/pursuer_12/cmd_vel', qos.COMMAND), ('/markers/world', qos.LATCHED_STATE),
     ('/run1/tracks/confirmed', qos.SENSOR_STREAM), ('/pursuer_0/captures', qos.EVENTS),
+    ('/pursuers/poses', qos.SENSOR_STREAM), ('/run1/pursuers/poses', qos.SENSOR_STREAM),
     ('/chatter', None), ('/pursuer_0/chatter', None), ('/xmarkers/world', None),
     ('/run1/clock', None)])
 def test_contract_profile_matches_run_relative_names(topic, expected):

@@ -25,9 +25,11 @@ import math
 import random
 from typing import Any, Sequence
 
+from mp_msgs_py import names
 from mp_msgs_py.config import param, StageConfig
 
-FAULTED_TOPICS = ('pursuer_*/detections', 'pursuer_*/odom', 'pursuers/poses')
+FAULTED_TOPICS = (f'{names.PURSUER_PREFIX}*/{names.DETECTIONS}',
+                  f'{names.PURSUER_PREFIX}*/{names.ODOM}', names.PURSUER_POSES)
 """What :class:`FaultyLink` faults unless told otherwise: every sensor and pose stream."""
 
 

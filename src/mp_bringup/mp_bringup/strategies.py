@@ -1,9 +1,10 @@
 """The mission benchmark's strategies: how the same scenarios are played (or bounded).
 
-A simulated strategy is a set of stage parameters (the planner's ``strategy``, the pursuit's
-``law``, the sim's ``captures``) and where the sensors stand; the paper's method is the
-default of every stage, so ``paper`` overrides nothing. The two bounds are not simulated:
-they are computed from the targets' true lines (:mod:`mp_bringup.bounds`).
+A simulated strategy is a set of stage parameters (the planner's ``strategy``, the
+pursuit's ``law`` and ``blocked_goal``, the sim's ``captures``) and where the sensors stand;
+the paper's method is the default of every stage, so ``paper`` overrides nothing. The two
+bounds are not simulated: they are computed from the targets' true lines
+(:mod:`mp_bringup.bounds`).
 """
 
 from dataclasses import dataclass, field

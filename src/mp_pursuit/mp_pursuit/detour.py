@@ -49,7 +49,7 @@ def shared_planner(free: BaseGeometry) -> 'DetourPlanner':
             return hit
     planner = DetourPlanner(free)
     with _SHARED_LOCK:
-        _SHARED[key] = planner
+        planner = _SHARED.setdefault(key, planner)  # one built meanwhile by another thread
         while len(_SHARED) > _SHARED_SIZE:
             _SHARED.popitem(last=False)
     return planner

@@ -14,10 +14,10 @@ from dataclasses import dataclass
 import math
 from typing import Optional, Sequence
 
+import numpy as np
 import shapely
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
-import shapely.ops
 
 from mp_msgs_py import names
 from mp_msgs_py.config import param, StageConfig
@@ -38,6 +38,10 @@ SEPARATION = 0.15
 """Clearance (m) kept between platforms, beyond their radii."""
 INSIDE_MARGIN = 0.02
 """How far inside C_free (m) the point nearest an outside goal is taken."""
+NEAR_HYSTERESIS = 0.1
+"""How much nearer (m) another point of C_free must be to an outside goal than the one
+driven to, to switch: a goal near the middle of an obstacle, jittered by the estimate,
+would otherwise flip the robot from side to side every step."""
 
 
 @dataclass(frozen=True)
@@ -90,7 +94,8 @@ class Command:
     stopped: str = ''
     """Why the robot was stopped (empty when it was not)."""
     intercept: Optional[tuple[float, float, list]] = None
-    """The planned interception point and the path to it, when pursuing."""
+    """The planned interception point and the path to it, when pursuing (the path ends at
+    the point of C_free driven to instead when the interception point is outside it)."""
     warning: str = ''
 
 
@@ -111,7 +116,10 @@ class Pursuer:
         shapely.prepare(self._free)
         shapely.prepare(self._workspace)
         self._detours: Optional[DetourPlanner] = None  # built on the first detour
-        self._inner: Optional[BaseGeometry] = None  # C_free shrunk, built when first needed
+        # C_free shrunk by INSIDE_MARGIN, by part (built when first needed), and the point
+        # of it driven to for a goal outside C_free (blocked_goal: nearest_free).
+        self._inner_parts: Optional[list[BaseGeometry]] = None
+        self._held: Optional[tuple[float, float]] = None
         self.plan: list[tuple[float, float]] = []
         self._plan_stamp = -math.inf
         self.target = names.NO_TARGET
@@ -248,20 +256,33 @@ class Pursuer:
         v, w = pure_pursuit(s.x, s.y, s.theta, est, self.limits)
         return Command(v, w, intercept=(est.x, est.y, [(s.x, s.y), (est.x, est.y)]))
 
-    def _nearest_free(self, goal) -> Optional[tuple[float, float]]:
-        """Return the point of C_free nearest to ``goal`` if it is outside, else None.
+    def _near_points(self, goal: tuple[float, float]) -> list[tuple[float, float]]:
+        """Return points of C_free to drive to instead of ``goal``, in order (none if inside).
 
-        Taken a little inside (``INSIDE_MARGIN``), so that the route's last leg, which
-        ends there, is not judged on the boundary's rounding.
+        The nearest point of each part of C_free, nearest first (a part the robot cannot
+        reach has no route: the next is tried), each taken a little inside
+        (``INSIDE_MARGIN``) so that the route's last leg is not judged on the boundary's
+        rounding. The point driven to last comes first while it is at most
+        ``NEAR_HYSTERESIS`` farther from the goal than the nearest.
         """
         point = shapely.points(goal)
         if shapely.covers(self._free, point):
-            return None
-        if self._inner is None:
+            self._held = None
+            return []
+        if self._inner_parts is None:
             inner = self._free.buffer(-INSIDE_MARGIN)
-            self._inner = inner if not inner.is_empty else self._free
-        near, _ = shapely.ops.nearest_points(self._inner, point)
-        return float(near.x), float(near.y)
+            self._inner_parts = list(shapely.get_parts(inner if not inner.is_empty
+                                                       else self._free))
+            shapely.prepare(self._inner_parts)
+        lines = shapely.shortest_line(self._inner_parts, point)  # from each part to goal
+        dist = shapely.length(lines)
+        order = np.argsort(dist, kind='stable')
+        ends = shapely.get_coordinates(lines).reshape(-1, 2, 2)[:, 0]
+        out = [(float(ends[k, 0]), float(ends[k, 1])) for k in order]
+        held = self._held
+        if held is not None and math.dist(held, goal) <= dist[order[0]] + NEAR_HYSTERESIS:
+            out.insert(0, held)
+        return out
 
     def _detour(self, s: UnicycleState, goal) -> tuple[float, float, list]:
         """Go around obstacles: the shortest route to the goal in C_free, off the robots."""
@@ -272,9 +293,11 @@ class Pursuer:
         blocked = [(x, y, need + r) for x, y, r in self.others.values()]
         route = self._detours.route((s.x, s.y), goal, blocked)
         if route is None and self.config.blocked_goal == 'nearest_free':
-            near = self._nearest_free(goal)
-            if near is not None:
+            for near in self._near_points(goal):
                 route = self._detours.route((s.x, s.y), near, blocked)
+                if route is not None:
+                    self._held = near
+                    break
         if route is None:
             return 0.0, 0.0, [(s.x, s.y)]
         self._goal = route[0]  # what avoidance steers towards, too

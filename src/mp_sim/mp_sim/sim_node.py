@@ -123,6 +123,7 @@ class SimNode(Node):
         self._progress_sub = self.create_subscription(
             Header, names.RECORDER_PROGRESS, self._on_recorder_progress, qos.LOCKSTEP)
         self._all_pubs = [*self._io.publishers.values(), self._world_pub, self._marker_pub]
+        self._poses_pub = self._io.publishers[names.PURSUER_POSES]
         self._odom_pubs = [self._io.publishers[names.pursuer_topic(i, names.ODOM)]
                            for i in range(n)]
         self._timer = self.create_timer(self._tick_period(), self._on_tick, clock=self._wall)
@@ -209,6 +210,10 @@ class SimNode(Node):
             elif len(set(odom)) > 1:
                 # Each pursuit and the recorder read their pursuer's odometry: some still join.
                 missing.append(f'the same subscribers on every odom topic (now {odom})')
+            elif self._poses_pub.get_subscription_count() < expected + 1:
+                # The planner and every pursuit read the team's poses (lost: a stalled step).
+                missing.append(f'{expected + 1} subscribers on {names.PURSUER_POSES} (now '
+                               f'{self._poses_pub.get_subscription_count()})')
             if missing or graph != self._graph_seen:
                 self._graph_seen, self._stages_seen = graph, now
             if now - self._stages_seen < STAGE_SETTLE:
