@@ -202,6 +202,8 @@ class SimNode(Node):
         if self.cfg.wait_for_stages:
             absent = [p.topic_name for p in self._stage_probes if p.get_publisher_count() == 0]
             odom = [p.get_subscription_count() for p in self._odom_pubs]
+            # The planner, the pursuits and the recorder (if one records: its progress).
+            readers = expected + 1 + (self._progress_sub.get_publisher_count() > 0)
             graph = (tuple(p.get_subscription_count() for p in self._all_pubs),
                      tuple(p.get_publisher_count() for p in self._stage_probes),
                      len(self._controllers()))
@@ -210,9 +212,9 @@ class SimNode(Node):
             elif len(set(odom)) > 1:
                 # Each pursuit and the recorder read their pursuer's odometry: some still join.
                 missing.append(f'the same subscribers on every odom topic (now {odom})')
-            elif self._poses_pub.get_subscription_count() < expected + 1:
+            elif self._poses_pub.get_subscription_count() < readers:
                 # The planner and every pursuit read the team's poses (lost: a stalled step).
-                missing.append(f'{expected + 1} subscribers on {names.PURSUER_POSES} (now '
+                missing.append(f'{readers} subscribers on {names.PURSUER_POSES} (now '
                                f'{self._poses_pub.get_subscription_count()})')
             if missing or graph != self._graph_seen:
                 self._graph_seen, self._stages_seen = graph, now
