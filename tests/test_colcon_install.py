@@ -95,8 +95,10 @@ def test_installed_launcher_runs_the_install_trees_nodes(workspace, tmp_path):
         deadline = time.monotonic() + 240
         while proc.poll() is None and time.monotonic() < deadline:
             for pid, cmd in descendants(proc.pid).items():
-                if cmd:  # a process that has exited (a zombie) has no command line left
-                    seen.setdefault(pid, cmd)
+                # The latest command line: between fork and exec a child still shows the
+                # launcher's; a process that has exited (a zombie) has none left.
+                if cmd:
+                    seen[pid] = cmd
             time.sleep(0.05)
         if proc.poll() is None:
             proc.kill()

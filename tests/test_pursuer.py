@@ -290,7 +290,10 @@ def test_the_brute_force_models_this_pursuer():
     assert SCENARIOS['paper_open'].boundary == ((0, 0), (10, 0), (10, 10), (0, 10))
 
 
-@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# Most drawn situations are not interceptable well inside S (the assumptions below): the
+# health check's filter limit is about inputs, not the pursuer, so it is lifted.
+@settings(max_examples=20, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(pose=st.tuples(st.floats(1.0, 9.0), st.floats(1.0, 9.0), st.floats(-math.pi, math.pi)),
        where=points, heading=st.floats(-math.pi, math.pi), speed=st.floats(0.05, 0.3))
 @example(pose=(2.0, 2.0, 0.0), where=(4.0, 5.0), heading=-2.0, speed=0.28125)
