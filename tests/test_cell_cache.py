@@ -58,3 +58,72 @@ def test_the_sensors_entry_follows_the_pursuers():
             assert [(p.channel, p.waypoints) for p in cached] == \
                 [(p.channel, p.waypoints) for p in fresh]
     assert len(made) == 3
+
+
+def test_a_pursuers_last_plans_are_kept_by_all_their_inputs():
+    # The same call again is answered from the cache (equal to a fresh plan); a change to
+    # any input (another pursuer moved, a hypothesis changed) is planned anew.
+    sc = load_scenario('paper')
+    free = free_space(sc.boundary, sc.obstacles, sc.pursuers[0].platform_radius)
+    boundary = np.asarray(sc.boundary)
+    pursuers = [PursuerState(p.x, p.y, p.sensor_radius) for p in sc.pursuers]
+    moved = [*pursuers[:-1], PursuerState(pursuers[-1].x + 0.5, pursuers[-1].y,
+                                          pursuers[-1].sensor_radius)]
+    tracks = [TrackHypothesis(0, ((0.0, 3.0), (10.0, 6.0)), 0.1)]
+    wider = [TrackHypothesis(0, ((0.0, 3.0), (10.0, 6.0)), 0.3)]
+    cache = CellCache()
+    calls = [(pursuers, tracks), (pursuers, tracks), (moved, tracks), (moved, wider),
+             (pursuers, tracks)]
+    hits = []
+    for team, hyps in calls:
+        cached = plan_detection(boundary, free, team, hyps, sc.k_coverage, Weights(),
+                                movable=[0], cache=cache)
+        fresh = plan_detection(boundary, free, team, hyps, sc.k_coverage, Weights(),
+                               movable=[0])
+        assert [(p.channel, p.waypoints) for p in cached] == \
+            [(p.channel, p.waypoints) for p in fresh]
+        hits.append(cache.plan_hits)
+    assert hits == [0, 1, 1, 1, 2]  # the first call is kept too (4 kept per pursuer)
+
+
+def test_a_cache_of_size_zero_keeps_nothing_and_plans_the_same():
+    # Several pursuers share a radius in the default scenario: the path through the end
+    # ranks' cache, which with size 0 once raised KeyError.
+    sc = load_scenario('paper')
+    free = free_space(sc.boundary, sc.obstacles, sc.pursuers[0].platform_radius)
+    boundary = np.asarray(sc.boundary)
+    pursuers = [PursuerState(p.x, p.y, p.sensor_radius) for p in sc.pursuers]
+    assert len({p.sensor_radius for p in pursuers}) < len(pursuers)
+    tracks = [TrackHypothesis(0, ((0.0, 3.0), (10.0, 6.0)), 0.1)]
+    cache = CellCache(size=0)
+    for _ in range(2):
+        for i in range(len(pursuers)):
+            none = plan_detection(boundary, free, pursuers, tracks, sc.k_coverage, Weights(),
+                                  movable=[i], cache=cache)
+            fresh = plan_detection(boundary, free, pursuers, tracks, sc.k_coverage,
+                                   Weights(), movable=[i])
+            assert [(p.channel, p.waypoints) for p in none] == \
+                [(p.channel, p.waypoints) for p in fresh]
+    assert (cache.hits, cache.plan_hits) == (0, 0)
+
+
+def test_a_run_decides_the_same_with_and_without_the_cache():
+    # What the planner publishes over 60 s of the default scenario (hypotheses, replans on
+    # the cadence with nobody moved, captures), with the cache and with none.
+    from dataclasses import replace
+
+    from mp_bringup.runner import run_in_process, stage_configs
+    scenario = replace(load_scenario('paper'), duration=60.0)
+    published, hits = {}, {}
+    for size in (16, 0):
+        out = published[size] = []
+
+        def keep(name, ports, t, wall, box, out=out, size=size):
+            if name == 'planner':
+                out.extend((t, topic, repr(getattr(msg, 'msg', msg))) for topic, msg in box)
+                hits[size] = ports.stage.coordinator.cells.plan_hits
+        run_in_process(scenario, stage_configs({'planner': {'cell_cache': size}}),
+                       on_stage=keep)
+    assert published[16] == published[0]
+    assert len(published[0]) > 100
+    assert hits[0] == 0 and hits[16] > 100  # the run did take kept plans

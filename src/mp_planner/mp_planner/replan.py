@@ -5,7 +5,10 @@ radius and shared by the pursuers that have it; coverage gains are computed per 
 all cell centroids of its decomposition in one batched call. A :class:`CellCache` keeps
 the decompositions (with their cells' heading intervals and the graph as the channel search
 reads it) across calls: the coordinator plans its pursuers one at a time, and between
-replans the hypotheses often do not change.
+replans the hypotheses often do not change. It also keeps each pursuer's last plans by
+everything they are computed from: in a run most replans are on the 1 Hz cadence with no
+pursuer moved and the same hypotheses (501 of the default run's 634 plans), and a plan is
+a pure function of those inputs, so the one kept is the one that would be computed.
 """
 
 from collections import OrderedDict
@@ -66,11 +69,16 @@ class _Cells:
     indices: list  # the cells' indices, in order
 
 
+PLANS_PER_PURSUER = 4
+"""How many of a pursuer's last plans a :class:`CellCache` keeps (a replan plans a pursuer
+up to three times: for its committed track, then alone, then without what others claimed)."""
+
+
 class CellCache:
     """The decomposition and cell heading intervals per (radius, hypotheses), last used kept.
 
     Valid for one free space, boundary and quadrature (one per planner): the key holds only
-    what changes during a run.
+    what changes during a run. With ``size`` 0 it keeps nothing, plans included.
     """
 
     def __init__(self, size: int = 16):
@@ -79,6 +87,25 @@ class CellCache:
         self.hits = self.misses = 0
         self._sensors: tuple = (None, None)
         self._ranks: OrderedDict = OrderedDict()
+        self._plans: dict = {}
+        self.plan_hits = 0
+
+    def plans(self, movable: tuple, key, make):
+        """Return the plans of ``movable`` for ``key`` (all of their inputs), made if new.
+
+        The last :data:`PLANS_PER_PURSUER` keys of each ``movable`` are kept.
+        """
+        if not self._size:
+            return make()
+        kept = self._plans.setdefault(movable, OrderedDict())
+        if key in kept:
+            self.plan_hits += 1
+            kept.move_to_end(key)
+            return list(kept[key])
+        value = kept[key] = make()
+        if len(kept) > PLANS_PER_PURSUER:
+            kept.popitem(last=False)
+        return list(value)
 
     def sensors(self, key, make):
         """Return the sensors' intervals and coverage for ``key``, made by ``make()`` if new.
@@ -97,11 +124,12 @@ class CellCache:
         They hold for the sensors of the last :meth:`sensors` call (they go with it): the
         pursuers planned on the same cells in one replan share them.
         """
-        if key not in self._ranks:
-            self._ranks[key] = make()
+        value = self._ranks.get(key)
+        if value is None:
+            value = self._ranks[key] = make()
             if len(self._ranks) > self._size:
                 self._ranks.popitem(last=False)
-        return self._ranks[key]
+        return value
 
     def get(self, key, make):
         """Return the entry for ``key``, made by ``make()`` when absent."""
@@ -125,10 +153,20 @@ def plan_detection(boundary: np.ndarray, free: BaseGeometry,
 
     Gains are P_S^k with the pursuer's sensor at a cell's centroid and the other sensors
     where they are, minus P_S^k now. ``cache`` (for one ``free`` and ``boundary``) keeps the
-    decompositions between calls.
+    decompositions, and each pursuer's last plans, between calls.
     """
-    cache = CellCache() if cache is None else cache
-    movable = range(len(pursuers)) if movable is None else movable
+    if cache is None:
+        cache = CellCache()
+    movable = tuple(range(len(pursuers)) if movable is None else movable)
+    key = (tuple(pursuers), tuple(tracks), k, weights, panels_per_metre)
+    return cache.plans(movable, key, lambda: _plan_detection(
+        boundary, free, pursuers, tracks, k, weights, movable, panels_per_metre, cache))
+
+
+def _plan_detection(boundary: np.ndarray, free: BaseGeometry,
+                    pursuers: Sequence[PursuerState], tracks: Sequence[TrackHypothesis],
+                    k: int, weights: Weights, movable: Sequence[int], panels_per_metre: float,
+                    cache: CellCache) -> list[DetectionPlan]:
     centres = np.array([(p.x, p.y) for p in pursuers], dtype=float).reshape(-1, 2)
     radii = np.array([p.sensor_radius for p in pursuers], dtype=float)
     rule = perimeter_rule(boundary, panels_per_metre)

@@ -31,7 +31,8 @@ class PlannerConfig(StageConfig):
         high=600.0)
     cell_cache: int = param(
         16, "Decompositions (and their cells' heading intervals) kept between replans, by "
-        'sensor radius and hypotheses; 0 keeps none', low=0, high=100000)
+        "sensor radius and hypotheses, with each pursuer's last 4 plans; 0 keeps none",
+        low=0, high=100000)
     strategy: str = param(
         '', "How the pursuers are used (empty: the scenario's strategy field, catch when it "
         "names none): paper (the paper's method: observe hypothesised "
