@@ -537,12 +537,12 @@ def checked_odometry(msg: Odometry) -> tuple[float, UnicycleState]:
     return validation.odometry(*state_from_odometry(msg))
 
 
-def checked_poses(msg: PoseArray) -> tuple[float, list[UnicycleState]]:
-    """Return the team's ``(stamp, poses)``, each a state at rest (ValueError when not valid).
+def checked_poses(msg: PoseArray, n: int) -> tuple[float, list[UnicycleState]]:
+    """Return a team of ``n``'s ``(stamp, poses)``, each a state at rest (ValueError if not).
 
-    Poses only: a PoseArray has no twist, so ``v`` and ``w`` are 0.
+    Poses only: a PoseArray has no twist, so ``v`` and ``w`` are 0. One pose per pursuer.
     """
-    t, poses = validation.poses(*poses_from_msg(msg))
+    t, poses = validation.poses(*poses_from_msg(msg), n)
     return t, [UnicycleState(x, y, theta) for x, y, theta in poses]
 
 

@@ -12,7 +12,7 @@ ROS-free.
 from collections import Counter
 from dataclasses import dataclass, field
 import math
-from typing import Iterable, Optional, Sequence, Sized
+from typing import Iterable, Optional, Sequence
 
 from mp_msgs_py.domain import Capture, Detection, TrackEstimate, UnicycleState
 
@@ -135,20 +135,16 @@ def odometry(t: float, state: UnicycleState) -> tuple[float, UnicycleState]:
     return t, state
 
 
-def poses(t: float, values: list[tuple[float, float, float]]
+def poses(t: float, values: list[tuple[float, float, float]], n: int
           ) -> tuple[float, list[tuple[float, float, float]]]:
-    """Return ``(t, values)`` of the team's poses ``(x, y, theta)`` if they can be used."""
+    """Return ``(t, values)`` of a team of ``n``'s poses ``(x, y, theta)`` if usable."""
     stamp('poses', t)
+    if len(values) != n:
+        raise MessageError(f'poses: {len(values)} entries for a team of {n} pursuers')
     for i, (x, y, theta) in enumerate(values):
         position(f'pose {i}', x, y)
         finite(f'pose {i}', theta)
     return t, values
-
-
-def team_size(what: str, values: Sized, n: int) -> None:
-    """Raise :class:`MessageError` unless ``values`` hold one entry per pursuer (``n``)."""
-    if len(values) != n:
-        raise MessageError(f'{what}: {len(values)} entries for a team of {n} pursuers')
 
 
 def capture(cap: Capture) -> Capture:

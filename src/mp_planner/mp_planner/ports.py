@@ -63,8 +63,7 @@ class PlannerPorts:
         """Take a pose, a capture, a track estimate or the event counts, if usable."""
         try:
             if topic == names.PURSUER_POSES:
-                stamp, poses = cv.read(msg, cv.checked_poses)
-                validation.team_size('poses', poses, self._n)
+                stamp, poses = cv.read(msg, cv.checked_poses, self._n)
                 self._latest.check(topic, 'poses', stamp)
                 self._inputs.poses = dict(enumerate(poses))
             elif topic in self._captures:

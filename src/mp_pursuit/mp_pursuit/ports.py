@@ -64,8 +64,7 @@ class PursuitPorts:
         """Take the odometry, the team's poses, a plan, a target or a track, if usable."""
         try:
             if topic == names.PURSUER_POSES:
-                stamp, poses = cv.read(msg, cv.checked_poses)
-                validation.team_size('poses', poses, self._n)
+                stamp, poses = cv.read(msg, cv.checked_poses, self._n)
                 self._latest.check(topic, 'poses', stamp)
                 others = self._inputs.others
                 for j, pose in enumerate(poses):
