@@ -69,14 +69,19 @@ def _crowded(seed: int):
 
 
 @pytest.mark.parametrize('seed', [0, 1, 2])
-def test_world_steps_as_the_plain_loop(seed):
+@pytest.mark.parametrize('still', [0.0, 0.5])
+def test_world_steps_as_the_plain_loop(seed, still):
+    # With ``still``, that share of the steps commands nobody to move (the team at rest,
+    # touching something or not): the positions checked last step are checked again.
     sc = _crowded(seed)
     fast, plain = World(sc), _PlainWorld(sc)
     rng = np.random.default_rng(seed)
     collisions = captures = 0
-    for _ in range(600):
+    for k in range(600):
         v = rng.uniform(-0.2, 0.6, len(sc.pursuers))
         w = rng.uniform(-1.5, 1.5, len(sc.pursuers))
+        if (k // 20) % 2 and rng.random() < 2.0 * still:
+            v[:], w[:] = 0.0, 0.0
         a, b = fast.step(v, w), plain.step(v, w)
         assert a == b
         assert fast.pursuer_states() == plain.pursuer_states()

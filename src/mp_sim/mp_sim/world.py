@@ -60,6 +60,9 @@ class World:
         self._close_since: dict[int, float] = {}
         self._contact = [False] * len(p)
         self._checker = CollisionChecker(scenario.boundary, scenario.obstacles)
+        # The last positions checked and what they touch: a function of the positions alone
+        # (the platforms and the map do not change), and most steps nobody moves.
+        self._checked: tuple = (None, None, None)
         self._sample_every = max(1, round(1.0 / (scenario.sensing.rate * self.dt)))
         self._rng = np.random.default_rng(scenario.seed)
 
@@ -112,9 +115,14 @@ class World:
     def _move_pursuers(self, nx: np.ndarray, ny: np.ndarray, nth: np.ndarray, v: np.ndarray,
                        w: np.ndarray, ev: StepEvents) -> None:
         new_xy = np.stack([nx, ny], axis=1)
-        static = self._checker.static_hits(nx, ny, self.platform_radius)
+        at = new_xy.tobytes()  # the bits: -0.0 is not taken for 0.0
+        if at == self._checked[0]:
+            static, pairs = self._checked[1:]
+        else:
+            static = self._checker.static_hits(nx, ny, self.platform_radius)
+            pairs = overlaps(new_xy, self.platform_radius)
+            self._checked = (at, static, pairs)
         # Valid until a pursuer is held back (new_xy changes): then pair by pair again.
-        pairs: Optional[np.ndarray] = overlaps(new_xy, self.platform_radius)
         if not pairs.any() and all(hit is None for hit in static):
             # Nobody touches anything (most steps): every pursuer moves, as the loop below
             # would move each (the same distance, math.hypot of the same differences).
