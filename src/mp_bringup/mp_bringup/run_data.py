@@ -44,6 +44,28 @@ def _topic_index(topic: str) -> int:
     return names.parse_indexed(topic.lstrip('/'), names.PURSUER_PREFIX)
 
 
+_READ = (names.GROUND_TRUTH_TARGETS, names.TARGET_EXITS, names.PLANNER_STATUS,
+         names.TRACKS_CONFIRMED, names.TRACKS_PARTIAL)
+"""The topics read that are not a pursuer's, by their relative names."""
+_PER_PURSUER = (names.ODOM, names.DETECTIONS, names.CAPTURES, names.COLLISIONS)
+
+
+def _kind(topic: str) -> tuple[str, int]:
+    """Return what ``topic`` (an absolute name) is read as, and its pursuer (-1: none).
+
+    ``('', -1)``: a topic the run's data does not hold (markers, plans, ...).
+    """
+    if topic.startswith(f'/{names.PURSUER_PREFIX}'):
+        leaf = topic.rsplit('/', 1)[-1]
+        if leaf in _PER_PURSUER:
+            return leaf, _topic_index(topic)
+        return '', -1
+    if topic == names.CLOCK:
+        return names.CLOCK, -1
+    relative = topic[1:]
+    return (relative, -1) if relative in _READ else ('', -1)
+
+
 def load_run(bag: Path) -> RunData:
     """Read a run's bag into a :class:`RunData`."""
     return run_from_messages(messages(Path(bag)))
@@ -60,37 +82,39 @@ def run_from_messages(items: Iterable[tuple[str, int, object]]) -> RunData:
     targets: dict[int, list] = {}
     dets, tracks = [], []
     modes: dict[int, str] = {}
+    kinds: dict[str, tuple[str, int]] = {}  # a run has a few dozen topics, read many times
     for topic, _, msg in items:
-        leaf = topic.rsplit('/', 1)[-1]
-        if topic.startswith(f'/{names.PURSUER_PREFIX}'):
-            i = _topic_index(topic)
-            if leaf == names.ODOM:
-                t, s = cv.state_from_odometry(msg)
-                pursuers.setdefault(i, []).append((t, s.x, s.y, s.theta, s.v, s.w))
-            elif leaf == names.DETECTIONS:
-                d = cv.detection_from_msg(msg, i)
-                dets.append((d.stamp, i, d.x, d.y))
-            elif leaf == names.CAPTURES:
-                run.captures.append(cv.capture_from_msg(msg, i))
-            elif leaf == names.COLLISIONS:
-                run.collisions.append((cv.time_from_msg(msg.header.stamp), i, msg.point.x,
-                                       msg.point.y))
-        elif topic == f'/{names.GROUND_TRUTH_TARGETS}':
+        kind = kinds.get(topic)
+        if kind is None:
+            kind = kinds[topic] = _kind(topic)
+        what, i = kind
+        if what == names.ODOM:
+            t, s = cv.state_from_odometry(msg)
+            pursuers.setdefault(i, []).append((t, s.x, s.y, s.theta, s.v, s.w))
+        elif what == names.DETECTIONS:
+            d = cv.detection_from_msg(msg, i)
+            dets.append((d.stamp, i, d.x, d.y))
+        elif what == names.CAPTURES:
+            run.captures.append(cv.capture_from_msg(msg, i))
+        elif what == names.COLLISIONS:
+            run.collisions.append((cv.time_from_msg(msg.header.stamp), i, msg.point.x,
+                                   msg.point.y))
+        elif what == names.GROUND_TRUTH_TARGETS:
             s = cv.target_from_msg(msg)
             targets.setdefault(s.target_id, []).append((s.stamp, s.x, s.y, s.vx, s.vy))
-        elif topic == f'/{names.TARGET_EXITS}':
+        elif what == names.TARGET_EXITS:
             run.exits.append(cv.target_from_msg(msg))
-        elif topic == f'/{names.PLANNER_STATUS}':
+        elif what == names.PLANNER_STATUS:
             t, status = cv.status_from_msg(msg)
             for i, (mode, _) in sorted(status.items()):
                 if modes.get(i) != mode:
                     modes[i] = mode
                     run.modes.append((t, i, mode))
-        elif topic == names.CLOCK:
+        elif what == names.CLOCK:
             run.end_time = max(run.end_time, cv.clock_time(msg))
-        elif topic in (f'/{names.TRACKS_CONFIRMED}', f'/{names.TRACKS_PARTIAL}'):
+        elif what in (names.TRACKS_CONFIRMED, names.TRACKS_PARTIAL):
             track = cv.track_from_msg(msg)
-            confirmed = topic == f'/{names.TRACKS_CONFIRMED}'
+            confirmed = what == names.TRACKS_CONFIRMED
             tracks.append((track.stamp, track.track_id, track.x, track.y, track.vx, track.vy,
                            float(confirmed)))
             if confirmed:
