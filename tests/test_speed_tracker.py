@@ -5,6 +5,7 @@ import math
 
 from hypothesis import given, settings, strategies as st
 import numpy as np
+import pytest
 
 from mp_msgs_py.domain import Detection
 from mp_msgs_py.hypothesis import time_in_s
@@ -138,3 +139,41 @@ def test_hypotheses_are_the_plain_gates(seed, n_track, n_det, later):
         assert h.hypothesise(track, dets, t) == _plain_hypothesise(h, track, dets, t)
     assoc = GnnAssociator(h).associate(tracks, dets, t)
     assert all(0 <= i < len(dets) for i in assoc)
+
+
+def _plain_fit(track):
+    """Return the MAP line from every detection at once (the fit before its columns)."""
+    t = np.array([d.stamp for d in track.detections])
+    xy = np.array([(d.x, d.y) for d in track.detections])
+    var = np.array([max(d.covariance[0], 1e-12) if d.covariance[0] > 0 else
+                    track.model.sigma ** 2 for d in track.detections])
+    w = 1.0 / var
+    tc = float(w @ t / w.sum())
+    pc = (w @ xy) / w.sum()
+    dt = t - tc
+    info_v = float(w @ (dt * dt)) + 1.0 / track.model.sigma_v ** 2
+    v = (w * dt) @ (xy - pc) / info_v
+    return pc, v, tc, 1.0 / w.sum(), 1.0 / info_v
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_a_refit_from_kept_columns_is_the_fit_of_every_detection(seed):
+    # Detections out of order, duplicates, with and without their own covariance, a fit
+    # asked between adds and not: every fit equals the one computed from all detections.
+    rng = np.random.default_rng(seed)
+    model = TrackModel(sigma=0.05, v_max=0.5, event_gap=1.0, min_detections=3)
+    first = [Detection(0.1, 0, 1.0, 2.0, (0.0025, 0.0, 0.0, 0.0025))]
+    track = Track(7, model, detections=list(first))
+    for _ in range(60):
+        cov = (0.0, 0.0, 0.0, 0.0) if rng.random() < 0.3 else (float(rng.uniform(1e-4, 0.01)),
+                                                                 0.0, 0.0, 0.01)
+        det = Detection(float(rng.uniform(0.0, 20.0)), int(rng.integers(0, 5)),
+                        float(rng.normal(3.0, 1.0)), float(rng.normal(4.0, 1.0)), cov)
+        track.add(det)
+        if rng.random() < 0.3:
+            track.add(det)  # a duplicate: ignored
+        if rng.random() < 0.5:
+            got, want = track.fit(), _plain_fit(track)
+            assert all(np.array_equal(a, b) for a, b in zip(got, want))
+    got, want = track.fit(), _plain_fit(track)
+    assert all(np.array_equal(a, b) for a, b in zip(got, want))

@@ -61,6 +61,9 @@ class Track:
     _events: Optional[list[Event]] = field(default=None, repr=False)
     _counted: Optional[list[Event]] = field(default=None, repr=False)
     _last: float = field(default=-math.inf, repr=False)
+    # The fit's columns (time, position, variance) of the detections so far, grown as they
+    # come: a refit reads them, not every detection again.
+    _columns: tuple = field(default_factory=lambda: ([], [], []), repr=False, compare=False)
 
     def add(self, det: Detection) -> bool:
         """Add a detection; a duplicate (same sensor, time, place) is ignored."""
@@ -90,10 +93,13 @@ class Track:
         return self._fit
 
     def _compute_fit(self) -> Fit:
-        t = np.array([d.stamp for d in self.detections])
-        xy = np.array([(d.x, d.y) for d in self.detections])
-        var = np.array([max(d.covariance[0], 1e-12) if d.covariance[0] > 0 else
-                        self.model.sigma ** 2 for d in self.detections])
+        times, points, variances = self._columns
+        for d in self.detections[len(times):]:
+            times.append(d.stamp)
+            points.append((d.x, d.y))
+            variances.append(max(d.covariance[0], 1e-12) if d.covariance[0] > 0 else
+                             self.model.sigma ** 2)
+        t, xy, var = np.array(times), np.array(points), np.array(variances)
         w = 1.0 / var
         tc = float(w @ t / w.sum())
         pc = (w @ xy) / w.sum()
