@@ -60,30 +60,60 @@ def test_the_sensors_entry_follows_the_pursuers():
     assert len(made) == 3
 
 
-def test_a_pursuers_last_plans_are_kept_by_all_their_inputs():
-    # The same call again is answered from the cache (equal to a fresh plan); a change to
-    # any input (another pursuer moved, a hypothesis changed) is planned anew.
+def _paper_inputs():
     sc = load_scenario('paper')
     free = free_space(sc.boundary, sc.obstacles, sc.pursuers[0].platform_radius)
-    boundary = np.asarray(sc.boundary)
     pursuers = [PursuerState(p.x, p.y, p.sensor_radius) for p in sc.pursuers]
+    return sc, free, np.asarray(sc.boundary), pursuers
+
+
+def test_a_pursuers_last_plans_are_kept_by_all_their_inputs():
+    # The same call again is answered from the cache (equal to a fresh plan); a change to
+    # any input (another pursuer moved, a hypothesis, k, the weights, the quadrature) is
+    # planned anew, and a call four others have followed is no longer kept.
+    sc, free, boundary, pursuers = _paper_inputs()
     moved = [*pursuers[:-1], PursuerState(pursuers[-1].x + 0.5, pursuers[-1].y,
                                           pursuers[-1].sensor_radius)]
     tracks = [TrackHypothesis(0, ((0.0, 3.0), (10.0, 6.0)), 0.1)]
     wider = [TrackHypothesis(0, ((0.0, 3.0), (10.0, 6.0)), 0.3)]
+    k = sc.k_coverage
+    calls = [  # (team, hypotheses, k, weights, panels per metre), a hit expected or not
+        ((pursuers, tracks, k, Weights(), 1.0), False),
+        ((pursuers, tracks, k, Weights(), 1.0), True),
+        ((moved, tracks, k, Weights(), 1.0), False),
+        ((moved, wider, k, Weights(), 1.0), False),
+        ((pursuers, tracks, k + 1, Weights(), 1.0), False),
+        ((pursuers, tracks, k, Weights(w1=2.0), 1.0), False),
+        ((pursuers, tracks, k, Weights(), 1.0), False),  # four others since: planned again
+        ((pursuers, tracks, k, Weights(), 2.0), False),
+        ((pursuers, tracks, k, Weights(w1=2.0), 1.0), True),
+    ]
     cache = CellCache()
-    calls = [(pursuers, tracks), (pursuers, tracks), (moved, tracks), (moved, wider),
-             (pursuers, tracks)]
-    hits = []
-    for team, hyps in calls:
-        cached = plan_detection(boundary, free, team, hyps, sc.k_coverage, Weights(),
-                                movable=[0], cache=cache)
-        fresh = plan_detection(boundary, free, team, hyps, sc.k_coverage, Weights(),
-                               movable=[0])
+    for (team, hyps, kk, weights, panels), hit in calls:
+        hits = cache.plan_hits
+        cached = plan_detection(boundary, free, team, hyps, kk, weights, movable=[0],
+                                panels_per_metre=panels, cache=cache)
+        fresh = plan_detection(boundary, free, team, hyps, kk, weights, movable=[0],
+                               panels_per_metre=panels)
         assert [(p.channel, p.waypoints) for p in cached] == \
             [(p.channel, p.waypoints) for p in fresh]
-        hits.append(cache.plan_hits)
-    assert hits == [0, 1, 1, 1, 2]  # the first call is kept too (4 kept per pursuer)
+        assert cache.plan_hits == hits + hit
+
+
+def test_plans_go_with_their_decompositions():
+    # A cache of one decomposition keeps no plan made on one it evicted (a plan holds its
+    # decomposition: the memory stays bounded by the cache's size).
+    sc, free, boundary, pursuers = _paper_inputs()
+    cache = CellCache(size=1)
+    for width in (0.1, 0.2, 0.3):
+        tracks = [TrackHypothesis(0, ((0.0, 3.0), (10.0, 6.0)), width)]
+        for i in range(len(pursuers)):
+            plan_detection(boundary, free, pursuers, tracks, sc.k_coverage, Weights(),
+                           movable=[i], cache=cache)
+            kept = [plan.decomposition for entries in cache._plans.values()
+                    for _, plans in entries.values() for plan in plans]
+            live = [entry.decomposition for entry in cache._entries.values()]
+            assert kept and all(any(d is e for e in live) for d in kept)
 
 
 def test_a_cache_of_size_zero_keeps_nothing_and_plans_the_same():

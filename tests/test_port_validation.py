@@ -180,6 +180,35 @@ def test_pursuit_refuses_malformed_inputs():
     assert ports.step(1.0) == []  # still no odometry: no command, no crash
 
 
+@pytest.mark.parametrize('deferred', [False, True])
+def test_a_poses_message_for_another_team_size_is_refused_by_every_reader(deferred):
+    # The runner's messages (Deferred: decoded once for all readers) as the nodes' are: a
+    # short array is refused, by the planner and by every pursuit, with the same reason;
+    # a non-finite pose in it is named first; the right team's poses are then taken.
+    encode = cv.Deferred if deferred else cv.build
+    states = [UnicycleState(p.x, p.y, p.theta) for p in SC.pursuers]
+    short = encode(cv.poses_to_msg, 1.0, states[:-1])
+    short_bad = encode(cv.poses_to_msg, 1.0, [UnicycleState(NAN, 1.0, 0.0), *states[2:]])
+    good = encode(cv.poses_to_msg, 1.0, states)
+    readers = [PlannerPorts(SC), *(PursuitPorts(SC, i) for i in range(len(SC.pursuers)))]
+    n = len(SC.pursuers)
+    for ports in readers:
+        ports.take(names.PURSUER_POSES, short)
+        assert ports.refused.count == 1
+        assert ports.refused.last == (f'{names.PURSUER_POSES}: poses: {n - 1} entries for a '
+                                      f'team of {n} pursuers')
+        ports.take(names.PURSUER_POSES, short_bad)
+        assert ports.refused.count == 2 and 'pose 0' in ports.refused.last
+        ports.take(names.PURSUER_POSES, good)
+        assert ports.refused.count == 2
+    # As a PoseArray carries them: a heading through its quaternion, no twist.
+    wire = [UnicycleState(s.x, s.y, cv.quaternion_to_yaw(cv.yaw_to_quaternion(s.theta)))
+            for s in states]
+    assert readers[0]._inputs.poses == dict(enumerate(wire))
+    for i, ports in enumerate(readers[1:]):
+        assert ports._inputs.others == {j: s for j, s in enumerate(wire) if j != i}
+
+
 def test_sim_refuses_non_finite_commands():
     ports = SimPorts(SC)
     twist = Twist()

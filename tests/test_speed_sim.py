@@ -69,19 +69,23 @@ def _crowded(seed: int):
 
 
 @pytest.mark.parametrize('seed', [0, 1, 2])
-@pytest.mark.parametrize('still', [0.0, 0.5])
+@pytest.mark.parametrize('still', [False, True])
 def test_world_steps_as_the_plain_loop(seed, still):
-    # With ``still``, that share of the steps commands nobody to move (the team at rest,
-    # touching something or not): the positions checked last step are checked again.
+    # ``still``: every other stretch of 20 steps, a pursuer held back by what it touches
+    # repeats its command (it proposes the same blocked position again) and the others
+    # stop, so the positions checked last step, and what they touch, come again.
     sc = _crowded(seed)
     fast, plain = World(sc), _PlainWorld(sc)
     rng = np.random.default_rng(seed)
     collisions = captures = 0
+    v = w = np.zeros(len(sc.pursuers))
     for k in range(600):
-        v = rng.uniform(-0.2, 0.6, len(sc.pursuers))
-        w = rng.uniform(-1.5, 1.5, len(sc.pursuers))
-        if (k // 20) % 2 and rng.random() < 2.0 * still:
-            v[:], w[:] = 0.0, 0.0
+        if still and (k // 20) % 2:
+            touching = np.array(fast._contact)
+            v, w = np.where(touching, v, 0.0), np.where(touching, w, 0.0)
+        else:
+            v = rng.uniform(-0.2, 0.6, len(sc.pursuers))
+            w = rng.uniform(-1.5, 1.5, len(sc.pursuers))
         a, b = fast.step(v, w), plain.step(v, w)
         assert a == b
         assert fast.pursuer_states() == plain.pursuer_states()

@@ -1,5 +1,6 @@
 """The tracker's fast paths (issue 15) against the plain computations they replace."""
 
+import dataclasses
 import gc
 import math
 
@@ -177,3 +178,10 @@ def test_a_refit_from_kept_columns_is_the_fit_of_every_detection(seed):
             assert all(np.array_equal(a, b) for a, b in zip(got, want))
     got, want = track.fit(), _plain_fit(track)
     assert all(np.array_equal(a, b) for a, b in zip(got, want))
+    # Its list replaced by a shorter one, or a copy made on another list: fits of those.
+    track.detections = track.detections[:10]
+    track._fit = None
+    assert all(np.array_equal(a, b) for a, b in zip(track.fit(), _plain_fit(track)))
+    other = dataclasses.replace(track, detections=list(reversed(track.detections)),
+                                _fit=None)
+    assert all(np.array_equal(a, b) for a, b in zip(other.fit(), _plain_fit(other)))

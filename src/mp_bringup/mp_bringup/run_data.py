@@ -53,7 +53,8 @@ _PER_PURSUER = (names.ODOM, names.DETECTIONS, names.CAPTURES, names.COLLISIONS)
 def _kind(topic: str) -> tuple[str, int]:
     """Return what ``topic`` (an absolute name) is read as, and its pursuer (-1: none).
 
-    ``('', -1)``: a topic the run's data does not hold (markers, plans, ...).
+    ``('', -1)``: a topic the run's data does not hold (markers, plans, ...); its name is
+    not parsed (a pursuer topic it does hold with a malformed index raises ValueError).
     """
     if topic.startswith(f'/{names.PURSUER_PREFIX}'):
         leaf = topic.rsplit('/', 1)[-1]
@@ -62,8 +63,9 @@ def _kind(topic: str) -> tuple[str, int]:
         return '', -1
     if topic == names.CLOCK:
         return names.CLOCK, -1
-    relative = topic[1:]
-    return (relative, -1) if relative in _READ else ('', -1)
+    if topic[:1] == '/' and topic[1:] in _READ:
+        return topic[1:], -1
+    return '', -1
 
 
 def load_run(bag: Path) -> RunData:

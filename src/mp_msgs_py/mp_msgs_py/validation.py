@@ -139,11 +139,11 @@ def poses(t: float, values: list[tuple[float, float, float]], n: int
           ) -> tuple[float, list[tuple[float, float, float]]]:
     """Return ``(t, values)`` of a team of ``n``'s poses ``(x, y, theta)`` if usable."""
     stamp('poses', t)
-    if len(values) != n:
-        raise MessageError(f'poses: {len(values)} entries for a team of {n} pursuers')
     for i, (x, y, theta) in enumerate(values):
         position(f'pose {i}', x, y)
         finite(f'pose {i}', theta)
+    if len(values) != n:
+        raise MessageError(f'poses: {len(values)} entries for a team of {n} pursuers')
     return t, values
 
 

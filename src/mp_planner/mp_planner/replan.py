@@ -6,9 +6,10 @@ all cell centroids of its decomposition in one batched call. A :class:`CellCache
 the decompositions (with their cells' heading intervals and the graph as the channel search
 reads it) across calls: the coordinator plans its pursuers one at a time, and between
 replans the hypotheses often do not change. It also keeps each pursuer's last plans by
-everything they are computed from: in a run most replans are on the 1 Hz cadence with no
-pursuer moved and the same hypotheses (501 of the default run's 634 plans), and a plan is
-a pure function of those inputs, so the one kept is the one that would be computed.
+everything they are computed from: in a run most replans come on the 1 Hz cadence with no
+pursuer moved and the same hypotheses, and a plan is a pure function of those inputs, so
+the one kept is the one that would be computed. A plan holds its decomposition, so plans go
+when their decomposition leaves the cache: what the cache holds stays bounded by its size.
 """
 
 from collections import OrderedDict
@@ -90,10 +91,12 @@ class CellCache:
         self._plans: dict = {}
         self.plan_hits = 0
 
-    def plans(self, movable: tuple, key, make):
+    def plans(self, movable: tuple, key, cells: frozenset, make):
         """Return the plans of ``movable`` for ``key`` (all of their inputs), made if new.
 
-        The last :data:`PLANS_PER_PURSUER` keys of each ``movable`` are kept.
+        ``cells`` are the keys of the decompositions the plans are made on (:meth:`get`).
+        The last :data:`PLANS_PER_PURSUER` keys of each ``movable`` are kept, while those
+        decompositions are.
         """
         if not self._size:
             return make()
@@ -101,11 +104,19 @@ class CellCache:
         if key in kept:
             self.plan_hits += 1
             kept.move_to_end(key)
-            return list(kept[key])
-        value = kept[key] = make()
-        if len(kept) > PLANS_PER_PURSUER:
-            kept.popitem(last=False)
+            return list(kept[key][1])
+        value = make()
+        if cells <= self._entries.keys():  # (a plan on an entry already evicted: not kept)
+            kept[key] = (cells, value)
+            if len(kept) > PLANS_PER_PURSUER:
+                kept.popitem(last=False)
         return list(value)
+
+    def _evicted(self, cells_key) -> None:
+        """Forget the plans made on the decomposition ``cells_key`` (it left the cache)."""
+        for kept in self._plans.values():
+            for key in [k for k, (cells, _) in kept.items() if cells_key in cells]:
+                del kept[key]
 
     def sensors(self, key, make):
         """Return the sensors' intervals and coverage for ``key``, made by ``make()`` if new.
@@ -140,7 +151,7 @@ class CellCache:
         self.misses += 1
         value = self._entries[key] = make()
         if len(self._entries) > self._size:
-            self._entries.popitem(last=False)
+            self._evicted(self._entries.popitem(last=False)[0])
         return value
 
 
@@ -158,8 +169,12 @@ def plan_detection(boundary: np.ndarray, free: BaseGeometry,
     if cache is None:
         cache = CellCache()
     movable = tuple(range(len(pursuers)) if movable is None else movable)
-    key = (tuple(pursuers), tuple(tracks), k, weights, panels_per_metre)
-    return cache.plans(movable, key, lambda: _plan_detection(
+    tracks = tuple(tracks)
+    key = (tuple(pursuers), tracks, k, weights, panels_per_metre)
+    # The keys of the decompositions the plans are made on, as _plan_detection gets them.
+    cells = frozenset((float(pursuers[i].sensor_radius), tracks, panels_per_metre)
+                      for i in movable)
+    return cache.plans(movable, key, cells, lambda: _plan_detection(
         boundary, free, pursuers, tracks, k, weights, movable, panels_per_metre, cache))
 
 

@@ -62,8 +62,8 @@ class Track:
     _counted: Optional[list[Event]] = field(default=None, repr=False)
     _last: float = field(default=-math.inf, repr=False)
     # The fit's columns (time, position, variance) of the detections so far, grown as they
-    # come: a refit reads them, not every detection again.
-    _columns: tuple = field(default_factory=lambda: ([], [], []), repr=False, compare=False)
+    # come: a refit reads them, not every detection again. With the list they are of.
+    _columns: Optional[tuple] = field(default=None, init=False, repr=False, compare=False)
 
     def add(self, det: Detection) -> bool:
         """Add a detection; a duplicate (same sensor, time, place) is ignored."""
@@ -93,7 +93,11 @@ class Track:
         return self._fit
 
     def _compute_fit(self) -> Fit:
-        times, points, variances = self._columns
+        columns = self._columns
+        if columns is None or columns[0] is not self.detections or \
+                len(columns[1]) > len(self.detections):  # new, or its list replaced or cut
+            columns = self._columns = (self.detections, [], [], [])
+        _, times, points, variances = columns
         for d in self.detections[len(times):]:
             times.append(d.stamp)
             points.append((d.x, d.y))

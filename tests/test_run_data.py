@@ -1,0 +1,36 @@
+"""What a run's messages are read into: each topic by its absolute name, the rest ignored."""
+
+import pytest
+
+from mp_bringup.run_data import run_from_messages
+from mp_msgs_py import conversions as cv
+from mp_msgs_py.domain import Detection, TargetState, UnicycleState
+
+ODOM = cv.odometry_from_state(UnicycleState(1.0, 2.0, 0.5, 0.3, 0.1), 1.5, 'pursuer_1/base_link')
+TRUTH = cv.target_to_msg(TargetState(4, 1.5, 3.0, 4.0, 0.1, 0.0))
+DET = cv.detection_to_msg(Detection(1.5, 2, 3.1, 4.1, (0.01, 0.0, 0.0, 0.01)))
+PLAN = cv.path_to_msg(1.5, [(0.0, 0.0), (1.0, 1.0)])
+
+
+def test_each_topic_is_read_by_its_absolute_name():
+    items = [('/clock', 0, cv.clock_msg(1.5)),
+             ('/pursuer_1/odom', 0, ODOM), ('/pursuer_1/odom', 0, ODOM),
+             ('/pursuer_2/detections', 0, DET),
+             ('/ground_truth/targets', 0, TRUTH),
+             # Not the run's data: another leaf of a pursuer, a relative or prefixed name,
+             # a pursuer topic whose leaf is not read (its index is not parsed).
+             ('/pursuer_1/plan', 0, PLAN), ('ground_truth/targets', 0, TRUTH),
+             ('xground_truth/targets', 0, TRUTH), ('/pursuer_x/plan', 0, PLAN),
+             ('/pursuers/odom', 0, ODOM), ('/clock2', 0, cv.clock_msg(9.0))]
+    run = run_from_messages(items)
+    assert list(run.pursuers) == [1]
+    assert run.pursuers[1].tolist() == [[1.5, 1.0, 2.0, cv.quaternion_to_yaw(
+        cv.yaw_to_quaternion(0.5)), 0.3, 0.1]] * 2
+    assert run.detections.tolist() == [[1.5, 2.0, 3.1, 4.1]]
+    assert list(run.targets) == [4] and run.targets[4].tolist() == [[1.5, 3.0, 4.0, 0.1, 0.0]]
+    assert run.end_time == 1.5
+
+
+def test_a_read_pursuer_topic_with_a_malformed_index_is_an_error():
+    with pytest.raises(ValueError):
+        run_from_messages([('/pursuer_x/odom', 0, ODOM)])
