@@ -10,7 +10,6 @@ from typing import Iterable
 
 import numpy as np
 
-from mp_bringup.bag import messages
 from mp_msgs_py import conversions as cv, names
 from mp_tracker.events import count_events
 from mp_tracker.tracker import TrackerConfig
@@ -70,6 +69,9 @@ def _kind(topic: str) -> tuple[str, int]:
 
 def load_run(bag: Path) -> RunData:
     """Read a run's bag into a :class:`RunData`."""
+    # Imported here: rosbags takes some 60 ms to import, and a run in process (the runner,
+    # the benchmark's workers) reads no bag.
+    from mp_bringup.bag import messages
     return run_from_messages(messages(Path(bag)))
 
 
