@@ -37,6 +37,7 @@ import itertools
 import os
 from pathlib import Path
 import re
+import shutil
 import statistics
 import subprocess
 import sys
@@ -140,8 +141,12 @@ def rtf(tree: Path, folder: Path, tag: str, long: Path, short: Path, duration: f
         a = Run(tree, long, folder / f'{tag}-long-{k}')
         b = Run(tree, short, folder / f'{tag}-short-{k}')
         if not (a.ok and b.ok):
-            notes.append(f'{tag}: a run failed or was degraded (exit {a.code}, {b.code}); see '
-                         f'{a.out}.log')
+            # The folder goes with the benchmark: the failed run's log is kept apart.
+            kept = Path(tempfile.mkdtemp(prefix=f'bench-nodes-{tag}-failed-'))
+            for run in (a, b):
+                shutil.copy2(run.out.with_suffix('.log'), kept)
+            notes.append(f'{tag}: a run failed or was degraded (exit {a.code}, {b.code}); its '
+                         f'logs: {kept}')
             continue
         walls.append((a.wall, b.wall))
         inner = in_run_rtf(a.log)
