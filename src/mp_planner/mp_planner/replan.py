@@ -155,6 +155,12 @@ class CellCache:
         return value
 
 
+def _cells_key(radius: float, tracks: Sequence[TrackHypothesis],
+               panels_per_metre: float) -> tuple:
+    """Return the :class:`CellCache` key of the cells for one sensor radius."""
+    return float(radius), tuple(tracks), panels_per_metre
+
+
 def plan_detection(boundary: np.ndarray, free: BaseGeometry,
                    pursuers: Sequence[PursuerState], tracks: Sequence[TrackHypothesis],
                    k: int, weights: Weights, movable: Sequence[int] | None = None,
@@ -171,8 +177,8 @@ def plan_detection(boundary: np.ndarray, free: BaseGeometry,
     movable = tuple(range(len(pursuers)) if movable is None else movable)
     tracks = tuple(tracks)
     key = (tuple(pursuers), tracks, k, weights, panels_per_metre)
-    # The keys of the decompositions the plans are made on, as _plan_detection gets them.
-    cells = frozenset((float(pursuers[i].sensor_radius), tracks, panels_per_metre)
+    # The decompositions the plans are made on (the plans are kept while they are).
+    cells = frozenset(_cells_key(pursuers[i].sensor_radius, tracks, panels_per_metre)
                       for i in movable)
     return cache.plans(movable, key, cells, lambda: _plan_detection(
         boundary, free, pursuers, tracks, k, weights, movable, panels_per_metre, cache))
@@ -203,7 +209,7 @@ def _plan_detection(boundary: np.ndarray, free: BaseGeometry,
                            for c in d.cells}
                 return _Cells(d, heading_intervals(boundary, rule, cents, np.full(len(cents), r)),
                               cell_graph(d.graph), observe, [c.index for c in d.cells])
-            key = (r, tuple(tracks), panels_per_metre)
+            key = _cells_key(r, tracks, panels_per_metre)
             per_radius[r] = key, cache.get(key, cells)
         key, entry = per_radius[r]
         d, (c_lo, c_hi) = entry.decomposition, entry.intervals
