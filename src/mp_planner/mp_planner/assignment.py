@@ -14,11 +14,11 @@ import math
 from typing import Mapping, Sequence
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 from shapely.geometry.base import BaseGeometry
 
 from mp_msgs_py.domain import TrackEstimate
 from mp_msgs_py.hypothesis import TrackHypothesis
+from mp_msgs_py.optimal_assignment import linear_sum_assignment
 from mp_msgs_py.workspace import exit_time
 from mp_planner.channel import Weights
 from mp_planner.replan import (

@@ -11,9 +11,9 @@ already holds that sensor's detection of that instant (late, re-sent input) take
 from typing import Sequence
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from mp_msgs_py.domain import Detection
+from mp_msgs_py.optimal_assignment import linear_sum_assignment
 from mp_tracker.hypothesiser import Hypothesiser
 from mp_tracker.track import Track
 

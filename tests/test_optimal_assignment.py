@@ -1,0 +1,76 @@
+"""The optimal assignment (optimal_assignment.py) against scipy's, which it stands in for."""
+
+import re
+import subprocess
+import sys
+
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+from scipy.optimize import linear_sum_assignment as scipy_assignment
+
+from conftest import ROOT
+from mp_msgs_py.optimal_assignment import linear_sum_assignment
+
+
+def same(cost) -> None:
+    """Assert that both give the same rows and columns, of the same dtype, for ``cost``."""
+    want, got = scipy_assignment(cost), linear_sum_assignment(cost)
+    for w, g in zip(want, got):
+        assert g.dtype == w.dtype
+        assert np.array_equal(g, w), (cost, want, got)
+
+
+# Small integers make ties, where only scipy's own rule picks the answer.
+values = st.one_of(st.integers(-3, 3).map(float), st.floats(-1e6, 1e6),
+                   st.sampled_from([0.0, -0.0, 1e-300, -1e-300]))
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.lists(values, min_size=1, max_size=12), st.booleans())
+def test_one_row_or_column_is_scipys_answer(entries, row):
+    cost = np.array(entries)[None, :] if row else np.array(entries)[:, None]
+    same(cost)
+
+
+@pytest.mark.parametrize('dtype', [np.int64, np.int32, np.float32])
+def test_other_dtypes_are_scipys_answer(dtype):
+    rng = np.random.default_rng(1)
+    for n in range(1, 8):
+        same(rng.integers(0, 3, (1, n)).astype(dtype))
+        same(rng.integers(0, 3, (n, 1)).astype(dtype))
+
+
+@pytest.mark.parametrize('shape', [(2, 3), (3, 2), (4, 4), (5, 1), (1, 5)])
+def test_larger_problems_are_scipys(shape):
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        same(rng.integers(0, 4, shape).astype(float))
+
+
+@pytest.mark.parametrize('cost', [
+    [[np.inf, 1.0, np.inf]],  # an infinite cost scipy may skip: its answer
+    [[np.nan, 1.0]],
+    [[np.inf, np.inf]],  # infeasible
+    [[-np.inf, 1.0]],
+    np.zeros((0, 3)),
+    [1.0, 2.0],  # not a matrix
+])
+def test_anything_else_is_scipys_answer_or_error(cost):
+    try:
+        want = scipy_assignment(cost)
+    except ValueError as exc:
+        with pytest.raises(ValueError, match=re.escape(str(exc))):
+            linear_sum_assignment(cost)
+        return
+    got = linear_sum_assignment(cost)
+    assert all(np.array_equal(w, g) for w, g in zip(want, got))
+
+
+def test_a_single_row_does_not_import_scipy_optimize():
+    code = ('import sys; from mp_msgs_py.optimal_assignment import linear_sum_assignment as f; '
+            'f([[3.0, 1.0, 2.0]]); f([[2.0], [0.5]]); '
+            'print("scipy.optimize" in sys.modules)')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         cwd=ROOT, timeout=60, check=True)
+    assert out.stdout.strip() == 'False'
