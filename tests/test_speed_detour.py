@@ -7,7 +7,7 @@ import shapely
 
 from mp_msgs_py.scenario import load_scenario
 from mp_msgs_py.workspace import free_space
-from mp_pursuit.detour import _clear, _clear_rows, DetourPlanner, shared_planner
+from mp_pursuit.detour import _clear, _clear_rows, DetourPlanner, shared_planner, shortest_path
 
 
 def _free_spaces():
@@ -144,3 +144,65 @@ def test_pursuers_with_equal_free_spaces_share_one_planner():
     assert wider is not planner
     assert np.array_equal(wider._xy, DetourPlanner(free_space(paper.boundary, paper.obstacles,
                                                               0.25))._xy)
+
+
+def _geometric_graph(rng, n, p, grid=False):
+    """Points (a grid of them: many equal routes) joined at random, with their lengths."""
+    if grid:
+        side = int(np.ceil(np.sqrt(n)))
+        xy = np.array([(i % side, i // side) for i in range(n)], dtype=float)
+    else:
+        xy = rng.uniform(0.0, 10.0, (n, 2))
+    i, j = np.triu_indices(n, k=1)
+    near = np.hypot(*(xy[i] - xy[j]).T) <= (1.0 if grid else 4.0)
+    pick = near & (rng.random(len(i)) < p)
+    edges = np.stack([i[pick], j[pick]], axis=1)
+    return xy, edges, np.hypot(*(xy[edges[:, 0]] - xy[edges[:, 1]]).T)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(0, 2 ** 32 - 1), st.integers(1, 40), st.floats(0.2, 1.0), st.booleans())
+def test_shortest_path_is_as_short_as_scipys_dijkstra(seed, n, p, grid):
+    """A*'s route has the length of scipy's Dijkstra on the same graph, and uses its edges."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    rng = np.random.default_rng(seed)
+    xy, edges, length = _geometric_graph(rng, n, p, grid)
+    usable = rng.random(len(edges)) < 0.8
+    start, goal = rng.uniform(-1.0, 11.0, 2), rng.uniform(-1.0, 11.0, 2)
+    legs = []
+    for q in (start, goal):
+        seen = np.flatnonzero(rng.random(n) < 0.3)
+        legs.append(dict(zip(seen.tolist(),
+                             np.maximum(np.hypot(*(xy[seen] - q).T), 1e-12).tolist())))
+    adjacent = [[] for _ in range(n)]
+    for e, ((a, b), w) in enumerate(zip(edges.tolist(), length.tolist())):
+        adjacent[a].append((b, w, e))
+        adjacent[b].append((a, w, e))
+    to_goal = np.hypot(*(xy - goal).T).tolist()
+    path = shortest_path(adjacent, usable.tolist(), legs[0], legs[1], to_goal)
+
+    rows = [edges[usable, 0], np.full(len(legs[0]), n), np.full(len(legs[1]), n + 1)]
+    cols = [edges[usable, 1], np.array(list(legs[0]), int), np.array(list(legs[1]), int)]
+    weights = [length[usable], np.array(list(legs[0].values())),
+               np.array(list(legs[1].values()))]
+    graph = csr_matrix((np.concatenate(weights), (np.concatenate(rows).astype(int),
+                                                  np.concatenate(cols).astype(int))),
+                       shape=(n + 2, n + 2))
+    # The goal is an end, never a way through: as a source of no edges but its own.
+    dist = dijkstra(graph, directed=False, indices=n)
+    through = dijkstra(graph[:n + 1, :n + 1], directed=False, indices=n)
+    want = min((through[v] + w for v, w in legs[1].items()), default=np.inf)
+    assert want <= dist[n + 1] + 1e-12
+    if not np.isfinite(want):
+        assert path is None
+        return
+    assert path and path[0] in legs[0] and path[-1] in legs[1]
+    lengths = {}
+    for e, (a, b) in enumerate(edges.tolist()):
+        if usable[e]:
+            lengths[(a, b)] = lengths[(b, a)] = length[e]
+    total = legs[0][path[0]] + sum(lengths[(a, b)] for a, b in zip(path, path[1:])) + \
+        legs[1][path[-1]]
+    assert total == pytest.approx(want, rel=1e-12, abs=1e-12)

@@ -3,7 +3,8 @@
 A visibility graph: the free space's boundary vertices, joined where the straight segment
 between them stays in the free space. The map is static, so the vertex graph is built once;
 a query only joins the start and the goal to the vertices they see (one vectorised
-visibility test), then runs Dijkstra (scipy's, on a sparse matrix). The route is a shortest
+visibility test), then runs A* with the straight-line distance to the goal as its heuristic
+(:func:`shortest_path`). The route is a shortest
 path among polygonal obstacles (Lozano-Perez and Wesley), so it needs no smoothing. Other
 robots are discs a query may give: segments that pass closer to one than its clearance are
 not used (robots get no vertices of their own, so the route goes around them by the map's
@@ -18,12 +19,12 @@ others (touching, collinear, doubtful), so the answers are GEOS's own.
 """
 
 from collections import OrderedDict
+import heapq
+import math
 import threading
 from typing import Optional, Sequence
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 import shapely
 from shapely.geometry.base import BaseGeometry
 
@@ -75,6 +76,11 @@ class DetourPlanner:
         self._ends = xy[self._edges[:, 0]], xy[self._edges[:, 1]]
         self._boxes = np.minimum(*self._ends), np.maximum(*self._ends)
         self._length = np.hypot(*(self._ends[1] - self._ends[0]).T)
+        # Each vertex's edges as (other end, length, edge), for the search's inner loop.
+        self._adjacent: list[list[tuple[int, float, int]]] = [[] for _ in range(n)]
+        for e, ((a, b), length) in enumerate(zip(self._edges.tolist(), self._length.tolist())):
+            self._adjacent[a].append((b, length, e))
+            self._adjacent[b].append((a, length, e))
 
     def _covers(self, a: np.ndarray, b: np.ndarray, ia: Optional[np.ndarray] = None,
                 ib: Optional[np.ndarray] = None) -> np.ndarray:
@@ -122,31 +128,69 @@ class DetourPlanner:
         a, b = np.array([start]), np.array([goal])
         if _clear(a, b, direct).all() and self._covers(a, b)[0]:
             return [goal]
-        n = len(self._vertices)
-        ok = _clear(*self._ends, discs, self._boxes)
-        rows, cols, weights = [self._edges[ok, 0]], [self._edges[ok, 1]], [self._length[ok]]
-        for node, p, own in ((n, start, first), (n + 1, goal, last)):
-            ends = self._xy
-            here = np.repeat([p], n, axis=0)
-            seen = _clear(here, ends, own)
+        ok = _clear(*self._ends, discs, self._boxes).tolist()
+        legs = []  # the vertices the start and the goal see, and the lengths to them
+        for p, own in ((start, first), (goal, last)):
+            here = np.repeat([p], len(self._xy), axis=0)
+            seen = _clear(here, self._xy, own)
             idx = np.flatnonzero(seen)
-            seen[idx] = self._covers(here[idx], ends[idx], None, idx)
+            seen[idx] = self._covers(here[idx], self._xy[idx], None, idx)
             idx = np.flatnonzero(seen)
-            rows.append(np.full(len(idx), node))
-            cols.append(idx)
-            # A zero weight would be no edge at all in a sparse matrix: a start on a vertex.
-            weights.append(np.maximum(np.hypot(*(self._xy[idx] - np.asarray(p)).T), 1e-12))
-        graph = csr_matrix((np.concatenate(weights), (np.concatenate(rows),
-                                                      np.concatenate(cols))),
-                           shape=(n + 2, n + 2))
-        dist, pred = dijkstra(graph, directed=False, indices=n, return_predecessors=True)
-        if not np.isfinite(dist[n + 1]):
+            # At least 1e-12: a start on a vertex (scipy's sparse graphs, which this search
+            # replaced, had no zero weights; the routes stay the same).
+            lengths = np.maximum(np.hypot(*(self._xy[idx] - np.asarray(p)).T), 1e-12)
+            legs.append(dict(zip(idx.tolist(), lengths.tolist())))
+        # The heuristic is the same hypot as a last leg: the straight line to the goal.
+        to_goal = np.hypot(self._xy[:, 0] - goal[0], self._xy[:, 1] - goal[1]).tolist()
+        path = shortest_path(self._adjacent, ok, legs[0], legs[1], to_goal)
+        if path is None:
             return None
-        path, node = [], pred[n + 1]
-        while node != n:
-            path.append(self._vertices[node])
-            node = pred[node]
-        return path[::-1] + [goal]
+        return [self._vertices[v] for v in path] + [goal]
+
+
+def shortest_path(adjacent: Sequence[Sequence[tuple[int, float, int]]], usable: Sequence[bool],
+                  first: dict[int, float], last: dict[int, float],
+                  to_goal: Sequence[float]) -> Optional[list[int]]:
+    """Return the vertices of a shortest start-goal path (start and goal left out), or None.
+
+    ``adjacent[v]`` are vertex v's edges ``(u, length, e)``, used where ``usable[e]``;
+    ``first`` the lengths from the start to the vertices it sees, ``last`` from the vertices
+    that see the goal to it; ``to_goal[v]`` the straight-line distance from v to the goal,
+    A*'s heuristic: never more than a path's length, so the first path to reach the goal
+    is a shortest one (to rounding; a vertex is searched again if a shorter way to it is
+    found after, which a heuristic consistent but for rounding may need). Ties go the way
+    the heap (length bound, length, vertex) orders them: deterministically.
+    """
+    goal = -1
+    dist = dict(first)
+    came: dict[int, int] = dict.fromkeys(first, -2)  # -2: the start
+    heap = [(d + to_goal[v], d, v) for v, d in first.items()]
+    heapq.heapify(heap)
+    inf = math.inf
+    while heap:
+        _, d, v = heapq.heappop(heap)
+        if v == goal:
+            break
+        if d > dist.get(v, inf):
+            continue  # reached since by a shorter way
+        leg = last.get(v)
+        if leg is not None and d + leg < dist.get(goal, inf):
+            dist[goal] = d + leg
+            came[goal] = v
+            heapq.heappush(heap, (d + leg, d + leg, goal))
+        for u, length, e in adjacent[v]:
+            du = d + length
+            if du < dist.get(u, inf) and usable[e]:
+                dist[u] = du
+                came[u] = v
+                heapq.heappush(heap, (du + to_goal[u], du, u))
+    else:
+        return None
+    path, v = [], came[goal]
+    while v != -2:
+        path.append(v)
+        v = came[v]
+    return path[::-1]
 
 
 def _crossing_decides(free: BaseGeometry) -> bool:
