@@ -168,7 +168,14 @@ def main() -> None:
     parser.add_argument('--suite-scenarios', type=int, default=2)
     parser.add_argument('--only', default='runner,whole,replan,team,suite')
     args = parser.parse_args()
-    trees = {'base': tree_env(base_tree(args.base)), 'this': tree_env(ROOT)}
+    roots = {'base': base_tree(args.base), 'this': ROOT}
+    # Both trees' modules are compiled before: a shell with PYTHONDONTWRITEBYTECODE set (or a
+    # fresh worktree) would otherwise compile every module of one tree on each start, and
+    # the start-up figures would compare compilers instead of the code.
+    for root in roots.values():
+        subprocess.run([sys.executable, '-m', 'compileall', '-q', str(root / 'src')],
+                       check=True, capture_output=True)
+    trees = {which: tree_env(root) for which, root in roots.items()}
     team = team_tree(20, 50, args.team_duration)
     figures = {
         'runner': ('in-process runner, default scenario, start-up excluded', 'x real time',

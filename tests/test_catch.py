@@ -4,12 +4,18 @@ import itertools
 import math
 
 from hypothesis import given, settings, strategies as st
+import numpy as np
 import pytest
 from test_intercept import brute_time
 
 from mp_msgs_py.domain import TrackEstimate, UnicycleState
 from mp_msgs_py.scenario import load_scenario
-from mp_planner.assignment import assign_by_time
+from mp_planner.assignment import (
+    assign_by_time,
+    interception_time,
+    InterceptionTimes,
+    PursuerInfo,
+)
 from mp_planner.coordinator import Coordinator
 from mp_planner.coverage import track_coverage
 from mp_planner.stage import PlannerConfig
@@ -55,6 +61,42 @@ def test_assignment_catches_the_most_then_the_fastest(n_p, n_t, values):
                     score = (len(pairs), -sum(times[p] for p in pairs))
                     best = max(best, score)
     assert (len(got), -sum(times[p] for p in got)) == pytest.approx(best)
+
+
+class Reads(dict):
+    """A table of times that remembers which pairs were read."""
+
+    def __init__(self, *args):
+        super().__init__(*args)
+        self.read = set()
+
+    def __getitem__(self, pair):
+        self.read.add(pair)
+        return super().__getitem__(pair)
+
+
+def test_assignment_reads_only_its_own_pairs():
+    times = Reads({(i, tid): float(1 + i + tid) for i in range(4) for tid in range(10, 14)})
+    times[(3, 13)] = math.inf
+    assign_by_time([0, 3], [11, 13], times)
+    assert times.read == {(0, 11), (0, 13), (3, 11), (3, 13)}
+
+
+def test_interception_times_are_solved_when_first_asked():
+    rng = np.random.default_rng(4)
+    pursuers = {i: PursuerInfo(*rng.uniform(1, 9, 2), rng.uniform(-3, 3), 1.0, 0.5, 1.0)
+                for i in range(5)}
+    tracks = {tid: track(tid, *rng.uniform(2, 8, 2), *rng.uniform(-0.2, 0.2, 2))
+              for tid in (7, 8, 9)}
+    times = InterceptionTimes(tracks, pursuers, SC.boundary)
+    assert times.solved() == 0
+    assert (4, 9) in times and (5, 9) not in times and (4, 6) not in times
+    for pair in [(0, 7), (4, 9), (0, 7), (2, 8)]:
+        assert times[pair] == interception_time(tracks[pair[1]], pursuers[pair[0]],
+                                                SC.boundary)
+    assert times.solved() == 3  # each pair once
+    with pytest.raises(KeyError):
+        times[(0, 6)]
 
 
 def test_a_tight_partial_track_is_pursued_at_once_by_the_fastest():

@@ -57,28 +57,71 @@ def pick_pursuer(track: TrackEstimate, pursuers: Mapping[int, PursuerInfo],
 
 
 def interception_time(track: TrackEstimate, pursuer: PursuerInfo,
-                      boundary: Sequence[Sequence[float]]) -> float:
-    """Return the predicted interception time of ``track`` by ``pursuer`` (inf: none)."""
-    horizon = exit_time(np.asarray(boundary), track.x, track.y, track.vx, track.vy)
+                      boundary: Sequence[Sequence[float]],
+                      horizon: float | None = None) -> float:
+    """Return the predicted interception time of ``track`` by ``pursuer`` (inf: none).
+
+    ``horizon`` is when the track leaves S (:func:`exit_time`), if the caller knows it.
+    """
+    if horizon is None:
+        horizon = exit_time(np.asarray(boundary), track.x, track.y, track.vx, track.vy)
     sol = solve(pursuer.x, pursuer.y, pursuer.theta, pursuer.v_max, pursuer.w_max, track.x,
                 track.y, track.vx, track.vy, horizon)
     return sol.time if sol.status in (Status.OK, Status.ALREADY_THERE) else math.inf
 
 
+class InterceptionTimes:
+    """:func:`interception_time` of pairs ``(pursuer, track)``, each solved when first asked.
+
+    An assignment reads only some of the pairs (a pursuer already pursuing is asked about
+    its own track only, unless it becomes free), and the solves are most of its time.
+    """
+
+    def __init__(self, tracks: Mapping[int, TrackEstimate], pursuers: Mapping[int, PursuerInfo],
+                 boundary: Sequence[Sequence[float]]):
+        self._tracks, self._pursuers = tracks, pursuers
+        self._boundary = np.asarray(boundary)
+        self._horizons: dict[int, float] = {}
+        self._times: dict[tuple[int, int], float] = {}
+
+    def __getitem__(self, pair: tuple[int, int]) -> float:
+        out = self._times.get(pair)
+        if out is None:
+            i, tid = pair
+            track, pursuer = self._tracks[tid], self._pursuers[i]
+            horizon = self._horizons.get(tid)
+            if horizon is None:
+                horizon = self._horizons[tid] = exit_time(self._boundary, track.x, track.y,
+                                                          track.vx, track.vy)
+            out = self._times[pair] = interception_time(track, pursuer, self._boundary,
+                                                        horizon)
+        return out
+
+    def __contains__(self, pair: tuple[int, int]) -> bool:
+        return pair[0] in self._pursuers and pair[1] in self._tracks
+
+    def solved(self) -> int:
+        """Return how many pairs were solved."""
+        return len(self._times)
+
+
 def assign_by_time(pursuers: Sequence[int], tracks: Sequence[int],
-                   times: Mapping[tuple[int, int], float]) -> list[tuple[int, int]]:
+                   times: Mapping[tuple[int, int], float] | InterceptionTimes
+                   ) -> list[tuple[int, int]]:
     """Return ``(pursuer, track)`` pairs: the most tracks caught, then the least total time.
 
     One optimal assignment (scipy's Hungarian solver) over every free pursuer and open
     track, instead of one track after another: a pursuer that is the fastest for two tracks
     takes the one where it matters more. Pairs with no interception are never made.
+    ``times`` is read for the pairs of ``pursuers`` and ``tracks`` only.
     """
     if not pursuers or not tracks:
         return []
-    finite = [v for v in times.values() if math.isfinite(v)]
+    table = [[times[(i, tid)] for tid in tracks] for i in pursuers]
+    finite = [v for row in table for v in row if math.isfinite(v)]
     # A cost above any sum of finite times makes "one more catch" always worth more.
     miss = 1.0 + len(tracks) * (max(finite, default=0.0) + 1.0)
-    cost = np.array([[min(times[(i, tid)], miss) for tid in tracks] for i in pursuers])
+    cost = np.array([[min(v, miss) for v in row] for row in table])
     rows, cols = linear_sum_assignment(cost)
     return [(pursuers[r], tracks[c]) for r, c in zip(rows, cols) if cost[r, c] < miss]
 

@@ -20,7 +20,7 @@ from mp_msgs_py.hypothesis import hypothesis_band
 from mp_msgs_py.scenario import Scenario
 from mp_planner.assignment import (
     assign_by_time,
-    interception_time,
+    InterceptionTimes,
     nearest_pursuer,
     pick_pursuer,
     plan_free_pursuers,
@@ -260,11 +260,10 @@ class Coordinator:
         for i, tid in list(self.assigned.items()):
             if tid not in tracks and tid not in self.confirmed:
                 del self.assigned[i]
-        boundary = self.scenario.boundary
-        times = {(i, tid): interception_time(_at(tr, t), p, boundary)
-                 for tid, tr in tracks.items() for i, p in info.items()}
+        times = InterceptionTimes({tid: _at(tr, t) for tid, tr in tracks.items()}, info,
+                                  self.scenario.boundary)
         for i, tid in list(self.assigned.items()):
-            now = times.get((i, tid), math.inf)
+            now = times[(i, tid)] if (i, tid) in times else math.inf
             free = [j for j in info if j not in self.assigned]
             best = min(free, key=lambda j: times[(j, tid)], default=None)
             if best is not None and times[(best, tid)] < now - self.config.reassign_gain:
