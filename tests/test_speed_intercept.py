@@ -121,3 +121,34 @@ def test_exit_time_is_the_plain_formula(k, x, y, vx, vy):
     got, want = exit_time(BOUNDARIES[k], x, y, vx, vy), _plain_exit_time(BOUNDARIES[k], x, y,
                                                                          vx, vy)
     assert got == want or (math.isnan(got) and math.isnan(want))
+
+
+PROBLEM = st.tuples(COORD, COORD, ANGLE, st.floats(0.2, 1.0), st.floats(0.3, 2.0), COORD, COORD,
+                    st.one_of(st.floats(-0.6, 0.6), st.just(0.0)),
+                    st.one_of(st.floats(-0.6, 0.6), st.just(0.0)),
+                    st.one_of(st.floats(0.5, 80.0), st.just(math.inf)),
+                    st.sampled_from([0.0, 0.1, 0.5]))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(PROBLEM, max_size=12))
+def test_solve_many_is_each_solve(problems):
+    """One scan for all: the same solutions as one solve each, to the bit."""
+    problems = [intercept.Problem(*p) for p in problems]
+    many = intercept.solve_many(problems)
+    assert len(many) == len(problems)
+    for p, sol in zip(problems, many):
+        assert repr(sol) == repr(solve(*p))
+
+
+def test_solve_many_meets_every_ending():
+    """Already there, too fast, leaving first and caught, in one batch."""
+    problems = [intercept.Problem(0.0, 0.0, 0.0, 0.5, 1.0, 0.05, 0.0, 0.1, 0.0, 10.0, 0.1),
+                intercept.Problem(0.0, 0.0, 0.0, 0.5, 1.0, 5.0, 0.0, 0.6, 0.0, math.inf),
+                intercept.Problem(0.0, 0.0, 0.0, 0.5, 1.0, 5.0, 0.0, 0.3, 0.0, 2.0),
+                intercept.Problem(0.0, 0.0, 0.0, 0.5, 1.0, 5.0, 1.0, -0.2, 0.0, 50.0),
+                intercept.Problem(0.0, 0.0, 0.0, 0.5, 1.0, 5.0, 0.0, 0.6, 0.0, 30.0)]
+    many = intercept.solve_many(problems)
+    assert [s.status for s in many] == [Status.ALREADY_THERE, Status.TOO_FAST,
+                                        Status.LEAVES_FIRST, Status.OK, Status.TOO_FAST]
+    assert [repr(s) for s in many] == [repr(solve(*p)) for p in problems]

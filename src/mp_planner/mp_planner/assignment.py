@@ -11,7 +11,7 @@ ROS-free rules of the paper's upper-level controller (Section IV-V):
 
 from dataclasses import dataclass
 import math
-from typing import Mapping, Sequence
+from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 from shapely.geometry.base import BaseGeometry
@@ -27,7 +27,7 @@ from mp_planner.replan import (
     plan_detection,
     PursuerState,
 )
-from mp_pursuit.intercept import solve, Status
+from mp_pursuit.intercept import Interception, Problem, solve, solve_many, Status
 
 
 @dataclass(frozen=True)
@@ -46,10 +46,10 @@ def pick_pursuer(track: TrackEstimate, pursuers: Mapping[int, PursuerInfo],
                  boundary: Sequence[Sequence[float]]) -> tuple[int, float] | None:
     """Return ``(pursuer, time)`` of the shortest predicted interception, or None."""
     horizon = exit_time(np.asarray(boundary), track.x, track.y, track.vx, track.vy)
+    sols = solve_many([Problem(p.x, p.y, p.theta, p.v_max, p.w_max, track.x, track.y,
+                               track.vx, track.vy, horizon) for p in pursuers.values()])
     best = None
-    for i, p in pursuers.items():
-        sol = solve(p.x, p.y, p.theta, p.v_max, p.w_max, track.x, track.y, track.vx,
-                    track.vy, horizon)
+    for i, sol in zip(pursuers, sols):
         if sol.status in (Status.OK, Status.ALREADY_THERE) and (best is None or
                                                                 sol.time < best[1]):
             best = (i, sol.time)
@@ -65,8 +65,11 @@ def interception_time(track: TrackEstimate, pursuer: PursuerInfo,
     """
     if horizon is None:
         horizon = exit_time(np.asarray(boundary), track.x, track.y, track.vx, track.vy)
-    sol = solve(pursuer.x, pursuer.y, pursuer.theta, pursuer.v_max, pursuer.w_max, track.x,
-                track.y, track.vx, track.vy, horizon)
+    return _time_of(solve(pursuer.x, pursuer.y, pursuer.theta, pursuer.v_max, pursuer.w_max,
+                          track.x, track.y, track.vx, track.vy, horizon))
+
+
+def _time_of(sol: Interception) -> float:
     return sol.time if sol.status in (Status.OK, Status.ALREADY_THERE) else math.inf
 
 
@@ -87,15 +90,24 @@ class InterceptionTimes:
     def __getitem__(self, pair: tuple[int, int]) -> float:
         out = self._times.get(pair)
         if out is None:
-            i, tid = pair
-            track, pursuer = self._tracks[tid], self._pursuers[i]
+            self.prefetch([pair])
+            out = self._times[pair]
+        return out
+
+    def prefetch(self, pairs: Iterable[tuple[int, int]]) -> None:
+        """Solve the pairs not solved yet, all at once (:func:`solve_many`: the same times)."""
+        todo = [pair for pair in dict.fromkeys(pairs) if pair not in self._times]
+        problems = []
+        for i, tid in todo:
+            track, p = self._tracks[tid], self._pursuers[i]
             horizon = self._horizons.get(tid)
             if horizon is None:
                 horizon = self._horizons[tid] = exit_time(self._boundary, track.x, track.y,
                                                           track.vx, track.vy)
-            out = self._times[pair] = interception_time(track, pursuer, self._boundary,
-                                                        horizon)
-        return out
+            problems.append(Problem(p.x, p.y, p.theta, p.v_max, p.w_max, track.x, track.y,
+                                    track.vx, track.vy, horizon))
+        for pair, sol in zip(todo, solve_many(problems)):
+            self._times[pair] = _time_of(sol)
 
     def __contains__(self, pair: tuple[int, int]) -> bool:
         return pair[0] in self._pursuers and pair[1] in self._tracks

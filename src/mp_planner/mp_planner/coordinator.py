@@ -262,6 +262,10 @@ class Coordinator:
                 del self.assigned[i]
         times = InterceptionTimes({tid: _at(tr, t) for tid, tr in tracks.items()}, info,
                                   self.scenario.boundary)
+        # What the rules below read, unless a takeover frees a pursuer: solved in one go.
+        free = [j for j in sorted(info) if j not in self.assigned]
+        times.prefetch([(i, tid) for i, tid in self.assigned.items() if (i, tid) in times] +
+                       [(j, tid) for tid in sorted(tracks) for j in free])
         for i, tid in list(self.assigned.items()):
             now = times[(i, tid)] if (i, tid) in times else math.inf
             free = [j for j in info if j not in self.assigned]

@@ -22,7 +22,7 @@ by Newton steps that fall back to bisection when they leave the bracket, to ``to
 from dataclasses import dataclass
 from enum import Enum
 import math
-from typing import Optional
+from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
 
@@ -94,11 +94,20 @@ def _both_lengths(x: float, y: float, theta: float, r: float, px: np.ndarray,
     instead of two: the same values), in half the numpy calls.
     """
     (lx, ly), (rx, ry) = turn_centre(x, y, theta, r, 1), turn_centre(x, y, theta, r, -1)
-    dx, dy = px - np.array([[lx], [rx]]), py - np.array([[ly], [ry]])
+    return _lengths_at(r, px, py, np.array([[lx], [rx]]), np.array([[ly], [ry]]),
+                       np.array([[theta - 0.5 * math.pi], [theta + 0.5 * math.pi]]))
+
+
+def _lengths_at(r, px, py, cx: np.ndarray, cy: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """Return L (2, n) to points (px, py) from the circles (cx, cy), row 0 left, 1 right.
+
+    ``start`` is the pursuer's angle seen from each circle's centre; ``r`` the radius (a
+    float, or one per point, as are the other arguments' columns).
+    """
+    dx, dy = px - cx, py - cy
     d = np.hypot(dx, dy)
     straight = np.sqrt(np.maximum(d * d - r * r, 0.0))
     beta = np.arctan2(dy, dx)
-    start = np.array([[theta - 0.5 * math.pi], [theta + 0.5 * math.pi]])
     # Where d >= r, r / max(d, r) is path_length's clipped r / d (at most 1 already); the
     # other points' L is inf whatever their angle, and no division by zero is formed.
     touch = beta - _TURNS * np.arccos(r / np.maximum(d, r))
@@ -142,14 +151,16 @@ def _gradient(cx, cy, r, turn, px, py) -> tuple[float, float]:
 
 def _first_root(x, y, theta, r, v, tx, ty, tvx, tvy, horizon, tol, scan_step):
     """Return ``(t, turn)``: the first t with min over both turns of g(t) <= 0."""
-    def g(t, turn, cx, cy):
-        length, _ = _length_from(cx, cy, theta - turn * 0.5 * math.pi, r, turn, tx + tvx * t,
-                                 ty + tvy * t)
-        return length / v - t
-
     # Scan the better of the two turns: where one turn's psi wraps (delta crossing the line
     # straight ahead) the other's wraps the opposite way at the same length, so the minimum
     # is continuous there and decreases between the rare jumps (delta entering a circle).
+    times = _scan_times(x, y, theta, r, tx, ty, tvx, tvy, horizon, scan_step)
+    left, right = _both_lengths(x, y, theta, r, tx + tvx * times, ty + tvy * times) / v - times
+    return _root_of_scan(x, y, theta, r, v, tx, ty, tvx, tvy, tol, times, left, right)
+
+
+def _scan_times(x, y, theta, r, tx, ty, tvx, tvy, horizon, scan_step) -> np.ndarray:
+    """Return the times :func:`_first_root` scans g at."""
     times = np.concatenate([np.arange(0.0, horizon, scan_step), [horizon]])
     # The circles lie within 2r of the pursuer, so the jumps (and short feasible windows, as
     # when the target runs over the pursuer) happen while the target is that close: sample
@@ -173,11 +184,26 @@ def _first_root(x, y, theta, r, v, tx, ty, tvx, tvy, horizon, tol, scan_step):
             t_cross = -(hx * (ty - y) - hy * (tx - x)) / rate
             if 0.0 < t_cross <= horizon:
                 times = _union(times, np.array([t_cross, min(horizon, t_cross + 1e-9)]))
-    left, right = _both_lengths(x, y, theta, r, tx + tvx * times, ty + tvy * times) / v - times
-    hits = np.flatnonzero(np.minimum(left, right) <= 0.0)
-    if not len(hits):
+    return times
+
+
+def _root_of_scan(x, y, theta, r, v, tx, ty, tvx, tvy, tol, times, left, right,
+                  first_hit: Optional[int] = None):
+    """Return :func:`_first_root` given the scan: g of each turn at ``times``.
+
+    ``first_hit`` is the first index where either g <= 0 (-1: none), if already found.
+    """
+    def g(t, turn, cx, cy):
+        length, _ = _length_from(cx, cy, theta - turn * 0.5 * math.pi, r, turn, tx + tvx * t,
+                                 ty + tvy * t)
+        return length / v - t
+
+    if first_hit is None:
+        hits = np.flatnonzero(np.minimum(left, right) <= 0.0)
+        first_hit = int(hits[0]) if len(hits) else -1
+    if first_hit < 0:
         return math.inf, 0
-    i = int(hits[0])
+    i = first_hit
     if i == 0:
         return 0.0, 1 if left[0] <= right[0] else -1
     a, b = float(times[i - 1]), float(times[i])
@@ -229,25 +255,103 @@ def solve(x: float, y: float, theta: float, v_max: float, w_max: float, tx: floa
     ``horizon`` is when the target leaves S (or any limit); ``capture_radius`` counts a
     target already that close as reached at t = 0.
     """
-    if math.hypot(tx - x, ty - y) <= capture_radius:
-        return Interception(Status.ALREADY_THERE, 0.0, tx, ty, 0, 0.0, 0.0)
-    r = v_max / w_max
-    speed = math.hypot(tvx, tvy)
-    if speed < v_max:
-        # A slower target is reached by then whatever it does: the path to it (a full turn,
-        # then straight from the circle's centre) is at most 2 pi r + r + d + speed t long.
-        d = math.hypot(tx - x, ty - y)
-        horizon = min(horizon, 1.01 * (2.0 * math.pi * r + r + d) / (v_max - speed) + 1.0)
-    elif not math.isfinite(horizon):
-        return Interception(Status.TOO_FAST)  # no bound on where to look
-    # The scan step: the time the target needs to move a tenth of the turn radius.
-    scan = max(1e-3, min(0.1 * r / max(speed, 1e-9), 0.5, horizon / 4.0))
+    problem = Problem(x, y, theta, v_max, w_max, tx, ty, tvx, tvy, horizon, capture_radius, tol)
+    early, r, horizon, scan = _prepare(problem)
+    if early is not None:
+        return early
     best_t, best_turn = _first_root(x, y, theta, r, v_max, tx, ty, tvx, tvy, horizon, tol,
                                     scan)
+    return _finish(problem, r, best_t, best_turn)
+
+
+class Problem(NamedTuple):
+    """The arguments of :func:`solve`, for :func:`solve_many`."""
+
+    x: float
+    y: float
+    theta: float
+    v_max: float
+    w_max: float
+    tx: float
+    ty: float
+    tvx: float
+    tvy: float
+    horizon: float
+    capture_radius: float = 0.0
+    tol: float = 1e-9
+
+
+def solve_many(problems: Sequence[Problem]) -> list[Interception]:
+    """Return ``[solve(*p) for p in problems]``, with every scan evaluated at once.
+
+    An assignment asks for dozens of pairs at a time; their scans' path lengths are one
+    set of array operations instead of one per pair (the same elementwise operations on
+    the same values: the same solutions, to the bit).
+    """
+    out: list[Optional[Interception]] = [None] * len(problems)
+    scans = []  # (index, r, horizon, times)
+    for k, p in enumerate(problems):
+        early, r, horizon, scan = _prepare(p)
+        if early is not None:
+            out[k] = early
+        else:
+            scans.append((k, r, _scan_times(p.x, p.y, p.theta, r, p.tx, p.ty, p.tvx, p.tvy,
+                                            horizon, scan)))
+    if scans:
+        sizes = np.array([len(times) for _, _, times in scans])
+        times = np.concatenate([times for _, _, times in scans])
+        # Per point: its problem's constants, computed as _both_lengths computes them.
+        each = np.array([[p.tx, p.tvx, p.ty, p.tvy, r, p.v_max, p.theta - 0.5 * math.pi,
+                          p.theta + 0.5 * math.pi, *turn_centre(p.x, p.y, p.theta, r, 1),
+                          *turn_centre(p.x, p.y, p.theta, r, -1)]
+                         for p, r in ((problems[k], r) for k, r, _ in scans)])
+        tx, tvx, ty, tvy, r, v, start_l, start_r, lx, ly, rx, ry = np.repeat(each, sizes,
+                                                                             axis=0).T
+        lengths = _lengths_at(r, tx + tvx * times, ty + tvy * times, np.array([lx, rx]),
+                              np.array([ly, ry]), np.array([start_l, start_r]))
+        left, right = lengths / v - times
+        ends = np.cumsum(sizes)
+        hits = np.flatnonzero(np.minimum(left, right) <= 0.0)
+        # The first hit of each problem's stretch [end - size, end), -1 if none.
+        at = np.searchsorted(hits, ends - sizes)
+        for (k, r, own), end, size, a in zip(scans, ends.tolist(), sizes.tolist(),
+                                             at.tolist()):
+            p = problems[k]
+            begin = end - size
+            first = hits[a] - begin if a < len(hits) and hits[a] < end else -1
+            best_t, best_turn = _root_of_scan(p.x, p.y, p.theta, r, p.v_max, p.tx, p.ty, p.tvx,
+                                              p.tvy, p.tol, own, left[begin:end],
+                                              right[begin:end], int(first))
+            out[k] = _finish(p, r, best_t, best_turn)
+    return out
+
+
+def _prepare(p: Problem) -> tuple[Optional[Interception], float, float, float]:
+    """Return ``(answer, r, horizon, scan step)``: the answer when no scan is needed."""
+    if math.hypot(p.tx - p.x, p.ty - p.y) <= p.capture_radius:
+        return Interception(Status.ALREADY_THERE, 0.0, p.tx, p.ty, 0, 0.0, 0.0), 0.0, 0.0, 0.0
+    r = p.v_max / p.w_max
+    horizon = p.horizon
+    speed = math.hypot(p.tvx, p.tvy)
+    if speed < p.v_max:
+        # A slower target is reached by then whatever it does: the path to it (a full turn,
+        # then straight from the circle's centre) is at most 2 pi r + r + d + speed t long.
+        d = math.hypot(p.tx - p.x, p.ty - p.y)
+        horizon = min(horizon, 1.01 * (2.0 * math.pi * r + r + d) / (p.v_max - speed) + 1.0)
+    elif not math.isfinite(horizon):
+        return Interception(Status.TOO_FAST), r, horizon, 0.0  # no bound on where to look
+    # The scan step: the time the target needs to move a tenth of the turn radius.
+    scan = max(1e-3, min(0.1 * r / max(speed, 1e-9), 0.5, horizon / 4.0))
+    return None, r, horizon, scan
+
+
+def _finish(p: Problem, r: float, best_t: float, best_turn: int) -> Interception:
+    """Return the interception found at ``best_t`` with ``best_turn`` (inf: none)."""
     if math.isinf(best_t):
-        return Interception(Status.TOO_FAST if speed >= v_max else Status.LEAVES_FIRST)
-    px, py = tx + tvx * best_t, ty + tvy * best_t
-    length, psi = path_length(x, y, theta, r, best_turn, px, py)
+        speed = math.hypot(p.tvx, p.tvy)
+        return Interception(Status.TOO_FAST if speed >= p.v_max else Status.LEAVES_FIRST)
+    px, py = p.tx + p.tvx * best_t, p.ty + p.tvy * best_t
+    length, psi = path_length(p.x, p.y, p.theta, r, best_turn, px, py)
     return Interception(Status.OK, best_t, px, py, best_turn, float(psi), float(length))
 
 
