@@ -4,12 +4,12 @@ import re
 import subprocess
 import sys
 
+from conftest import ROOT
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 from scipy.optimize import linear_sum_assignment as scipy_assignment
 
-from conftest import ROOT
 from mp_msgs_py.optimal_assignment import linear_sum_assignment
 
 
