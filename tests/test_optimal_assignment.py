@@ -1,5 +1,6 @@
 """The optimal assignment (optimal_assignment.py) against scipy's, which it stands in for."""
 
+import math
 import re
 import subprocess
 import sys
@@ -14,16 +15,27 @@ from mp_msgs_py.optimal_assignment import linear_sum_assignment
 
 
 def same(cost) -> None:
-    """Assert that both give the same rows and columns, of the same dtype, for ``cost``."""
-    want, got = scipy_assignment(cost), linear_sum_assignment(cost)
+    """Assert that both give the same rows and columns, of the same dtype, for ``cost``.
+
+    Or the same error: scipy's, for a matrix it refuses.
+    """
+    try:
+        want = scipy_assignment(cost)
+    except ValueError as exc:
+        with pytest.raises(ValueError, match=re.escape(str(exc))):
+            linear_sum_assignment(cost)
+        return
+    got = linear_sum_assignment(cost)
     for w, g in zip(want, got):
         assert g.dtype == w.dtype
         assert np.array_equal(g, w), (cost, want, got)
 
 
-# Small integers make ties, where only scipy's own rule picks the answer.
+# Small integers make ties, where only scipy's own rule picks the answer; infinities and
+# NaN anywhere in the row are scipy's to judge.
 values = st.one_of(st.integers(-3, 3).map(float), st.floats(-1e6, 1e6),
-                   st.sampled_from([0.0, -0.0, 1e-300, -1e-300]))
+                   st.sampled_from([0.0, -0.0, 1e-300, -1e-300]),
+                   st.sampled_from([math.inf, -math.inf, math.nan]))
 
 
 @settings(max_examples=400, deadline=None)
@@ -57,14 +69,7 @@ def test_larger_problems_are_scipys(shape):
     [1.0, 2.0],  # not a matrix
 ])
 def test_anything_else_is_scipys_answer_or_error(cost):
-    try:
-        want = scipy_assignment(cost)
-    except ValueError as exc:
-        with pytest.raises(ValueError, match=re.escape(str(exc))):
-            linear_sum_assignment(cost)
-        return
-    got = linear_sum_assignment(cost)
-    assert all(np.array_equal(w, g) for w, g in zip(want, got))
+    same(np.asarray(cost))
 
 
 def test_a_single_row_does_not_import_scipy_optimize():

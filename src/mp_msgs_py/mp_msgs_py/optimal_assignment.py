@@ -7,22 +7,28 @@ of a whole default run, and of every tracker and planner node's start) is import
 for a problem that needs it.
 """
 
+import math
+
 import numpy as np
 
 
 def linear_sum_assignment(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(rows, cols)``: scipy.optimize.linear_sum_assignment of ``cost``, the same.
 
-    A finite matrix with one row (or column) is answered with its first minimum: scipy's
-    answer too, since its shortest augmenting path, from zero potentials, picks among equal
-    reduced costs the column without a row that it scans last, the first one (tested
-    against scipy on ties). Anything else, and every error, is scipy's.
+    A matrix of numbers with one row (or column) whose least entry is finite is answered
+    with its first minimum: scipy's answer too, since its shortest augmenting path, from zero
+    potentials, picks among equal reduced costs the column without a row that it scans last,
+    the first one (tested against scipy on ties). The least entry is NaN if any is (numpy's
+    argmin), -inf if any is, +inf only if all are: every other matrix, and every error
+    (invalid entries, an infeasible problem), is scipy's.
     """
     cost = np.asarray(cost)
-    if cost.ndim == 2 and 1 in cost.shape and cost.size and cost.dtype.kind in 'fiu' \
-            and np.isfinite(cost).all():
-        best = np.array([int(np.argmin(cost))])
-        first = np.zeros(1, dtype=best.dtype)
-        return (first, best) if cost.shape[0] == 1 else (best, first)
+    if cost.ndim == 2 and cost.dtype.kind in 'fiu':
+        rows, cols = cost.shape
+        if (rows == 1 and cols) or (cols == 1 and rows):
+            k = int(cost.argmin())
+            if math.isfinite(cost.flat[k]):
+                best, first = np.array([k]), np.zeros(1, dtype=np.intp)
+                return (first, best) if rows == 1 else (best, first)
     from scipy.optimize import linear_sum_assignment as solve
     return solve(cost)
