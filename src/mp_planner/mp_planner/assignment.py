@@ -74,10 +74,11 @@ def _time_of(sol: Interception) -> float:
 
 
 class InterceptionTimes:
-    """:func:`interception_time` of pairs ``(pursuer, track)``, each solved when first asked.
+    """:func:`interception_time` of pairs ``(pursuer, track)``, each solved once, if asked.
 
     An assignment reads only some of the pairs (a pursuer already pursuing is asked about
-    its own track only, unless it becomes free), and the solves are most of its time.
+    its own track only, unless it becomes free), and the solves are most of its time: those
+    it will read are :meth:`prefetch`-ed in one batch, any other is solved when read.
     """
 
     def __init__(self, tracks: Mapping[int, TrackEstimate], pursuers: Mapping[int, PursuerInfo],

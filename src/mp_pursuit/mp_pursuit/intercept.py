@@ -289,7 +289,7 @@ def solve_many(problems: Sequence[Problem]) -> list[Interception]:
     the same values: the same solutions, to the bit).
     """
     out: list[Optional[Interception]] = [None] * len(problems)
-    scans = []  # (index, r, horizon, times)
+    scans = []  # (index, r, the times its scan samples)
     for k, p in enumerate(problems):
         early, r, horizon, scan = _prepare(p)
         if early is not None:
