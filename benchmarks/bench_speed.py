@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/bench_speed.py [--base 0cb32d2] [--repeats 3]
         [--team-duration 20] [--suite-scenarios 2] [--only runner,whole,replan,team,suite]
+        (and start_sim,start_tracker,start_planner,start_pursuit)
 
 The code at ``--base`` (a git worktree made under /tmp if there is none) and this tree run
 in turns, one child process each, in the same script run, so that both see the same load
@@ -21,7 +22,10 @@ sensitive to other processes on a loaded machine). Figures:
 - ``suite``: the mission benchmark's default suite, its first ``--suite-scenarios``
   scenarios, every default strategy, one job after the other (``run_job``); printed as the
   sum of the jobs' wall times and that scaled to the suite's 100 scenarios on 2 workers (an
-  extrapolation: the suite itself is not run). The rows are compared between the trees.
+  extrapolation: the suite itself is not run). The rows are compared between the trees;
+- ``start_sim``, ``start_tracker``, ``start_planner``, ``start_pursuit``: the import of
+  that node's module in a fresh interpreter (the start of a ``ros2 run`` before its node
+  exists), in ms.
 
 Both trees run this tree's default scenario file (``runner``, ``whole``). The ``suite``
 figure's default map takes each tree's own ``paper.yaml`` poses: its runs differ when the
@@ -96,6 +100,14 @@ for _ in range(3):
 print(json.dumps({'value': sorted(walls)[1] * 1000.0, 'cpu': sorted(cpus)[1] * 1000.0,
                   'run': [d.hypotheses, sorted(d.modes.items()), sorted(
                       (i, [list(map(float, w)) for w in p]) for i, p in d.plans.items())]}))
+"""
+
+_START = """
+import json, sys, time
+start, cpu = time.perf_counter(), time.process_time()
+__import__(json.loads(sys.argv[1])['module'])
+print(json.dumps({'value': 1000.0 * (time.perf_counter() - start),
+                  'cpu': 1000.0 * (time.process_time() - cpu), 'run': None}))
 """
 
 _SUITE = """
@@ -192,6 +204,12 @@ def main() -> None:
                   'every default strategy, serial', 's',
                   lambda env: child(_SUITE, {'scenarios': args.suite_scenarios}, env), False),
     }
+    for node, module in (('sim', 'mp_sim.sim_node'), ('tracker', 'mp_tracker.tracker_node'),
+                         ('planner', 'mp_planner.planner_node'),
+                         ('pursuit', 'mp_pursuit.pursuit_node')):
+        figures[f'start_{node}'] = (
+            f'import of the {node} node ({module}, a fresh interpreter)', 'ms',
+            lambda env, module=module: child(_START, {'module': module}, env), False)
     commit = subprocess.run(['git', '-C', str(ROOT), 'rev-parse', '--short', 'HEAD'],
                             capture_output=True, text=True).stdout.strip()
     print(f'base {args.base} against this tree (HEAD {commit}, with its uncommitted edits); '
