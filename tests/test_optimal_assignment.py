@@ -21,8 +21,8 @@ def same(cost) -> None:
     """
     try:
         want = scipy_assignment(cost)
-    except ValueError as exc:
-        with pytest.raises(ValueError, match=re.escape(str(exc))):
+    except (TypeError, ValueError) as exc:
+        with pytest.raises(type(exc), match=re.escape(str(exc))):
             linear_sum_assignment(cost)
         return
     got = linear_sum_assignment(cost)
@@ -45,7 +45,7 @@ def test_one_row_or_column_is_scipys_answer(entries, row):
     same(cost)
 
 
-@pytest.mark.parametrize('dtype', [np.int64, np.int32, np.float32])
+@pytest.mark.parametrize('dtype', [np.int64, np.int32, np.float32, np.float16])
 def test_other_dtypes_are_scipys_answer(dtype):
     rng = np.random.default_rng(1)
     for n in range(1, 8):
@@ -53,8 +53,17 @@ def test_other_dtypes_are_scipys_answer(dtype):
         same(rng.integers(0, 3, (n, 1)).astype(dtype))
 
 
+@pytest.mark.parametrize('cost', [
+    np.array([[2 ** 53 + 1, 2 ** 53]]),  # equal as the doubles scipy rounds them to
+    np.array([[1.0, 0.5]], dtype=np.longdouble),  # refused by scipy
+])
+def test_what_scipy_rounds_or_refuses_is_scipys(cost):
+    same(cost)
+
+
 @pytest.mark.parametrize('shape', [(2, 3), (3, 2), (4, 4), (5, 1), (1, 5)])
 def test_larger_problems_are_scipys(shape):
+    # Larger shapes are passed to scipy as they are: nothing of the one-row answer leaks.
     rng = np.random.default_rng(2)
     for _ in range(50):
         same(rng.integers(0, 4, shape).astype(float))

@@ -1,5 +1,7 @@
 """The detour planner's fast paths (issue 15) against GEOS and the plain formula they replace."""
 
+import math
+
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
@@ -206,3 +208,17 @@ def test_shortest_path_is_as_short_as_scipys_dijkstra(seed, n, p, grid):
     total = legs[0][path[0]] + sum(lengths[(a, b)] for a, b in zip(path, path[1:])) + \
         legs[1][path[-1]]
     assert total == pytest.approx(want, rel=1e-12, abs=1e-12)
+
+
+def test_equal_routes_around_a_symmetric_obstacle_are_chosen_the_same_way_each_time():
+    """Either side of an obstacle symmetric about the line start-goal: one, always."""
+    free = FREE['paper']  # obstacles 1 and 4 are symmetric about x = 5
+    routes = {tuple(DetourPlanner(free).route((5.0, 1.0), (5.0, 4.5))) for _ in range(3)}
+    routes |= {tuple(PLANNERS['paper'].route((5.0, 1.0), (5.0, 4.5))) for _ in range(3)}
+    assert len(routes) == 1
+    route = [(5.0, 1.0), *routes.pop()]
+    assert route[-1] == (5.0, 4.5) and len(route) > 2  # around obstacle 1, not through it
+    mirrored = [(10.0 - x, y) for x, y in route]
+    length = sum(math.dist(a, b) for a, b in zip(route, route[1:]))
+    # The other side, the mirror image, is as long: a tie, decided the same way each time.
+    assert length == pytest.approx(sum(math.dist(a, b) for a, b in zip(mirrored, mirrored[1:])))

@@ -15,15 +15,16 @@ import numpy as np
 def linear_sum_assignment(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(rows, cols)``: scipy.optimize.linear_sum_assignment of ``cost``, the same.
 
-    A matrix of numbers with one row (or column) whose least entry is finite is answered
-    with its first minimum: scipy's answer too, since its shortest augmenting path, from zero
-    potentials, picks among equal reduced costs the column without a row that it scans last,
-    the first one (tested against scipy on ties). The least entry is NaN if any is (numpy's
-    argmin), -inf if any is, +inf only if all are: every other matrix, and every error
-    (invalid entries, an infeasible problem), is scipy's.
+    A float matrix (at most double precision: what scipy computes in) with one row (or
+    column) whose least entry is finite is answered with its first minimum: scipy's answer
+    too, since its shortest augmenting path, from zero potentials, picks among equal reduced
+    costs the column without a row that it scans last, the first one (tested against scipy
+    on ties). The least entry is NaN if any is (numpy's argmin), -inf if any is, +inf only if
+    all are: every other matrix (integers too, which scipy rounds to doubles), and every
+    error (invalid entries, an infeasible problem), is scipy's.
     """
     cost = np.asarray(cost)
-    if cost.ndim == 2 and cost.dtype.kind in 'fiu':
+    if cost.ndim == 2 and cost.dtype.kind == 'f' and cost.dtype.itemsize <= 8:
         rows, cols = cost.shape
         if (rows == 1 and cols) or (cols == 1 and rows):
             k = int(cost.argmin())

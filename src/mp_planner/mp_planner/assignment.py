@@ -57,14 +57,9 @@ def pick_pursuer(track: TrackEstimate, pursuers: Mapping[int, PursuerInfo],
 
 
 def interception_time(track: TrackEstimate, pursuer: PursuerInfo,
-                      boundary: Sequence[Sequence[float]],
-                      horizon: float | None = None) -> float:
-    """Return the predicted interception time of ``track`` by ``pursuer`` (inf: none).
-
-    ``horizon`` is when the track leaves S (:func:`exit_time`), if the caller knows it.
-    """
-    if horizon is None:
-        horizon = exit_time(np.asarray(boundary), track.x, track.y, track.vx, track.vy)
+                      boundary: Sequence[Sequence[float]]) -> float:
+    """Return the predicted interception time of ``track`` by ``pursuer`` (inf: none)."""
+    horizon = exit_time(np.asarray(boundary), track.x, track.y, track.vx, track.vy)
     return _time_of(solve(pursuer.x, pursuer.y, pursuer.theta, pursuer.v_max, pursuer.w_max,
                           track.x, track.y, track.vx, track.vy, horizon))
 
@@ -123,7 +118,8 @@ def assign_by_time(pursuers: Sequence[int], tracks: Sequence[int],
                    ) -> list[tuple[int, int]]:
     """Return ``(pursuer, track)`` pairs: the most tracks caught, then the least total time.
 
-    One optimal assignment (scipy's Hungarian solver) over every free pursuer and open
+    One optimal assignment (:mod:`mp_msgs_py.optimal_assignment`: scipy's Hungarian solver
+    for more than one row and column) over every free pursuer and open
     track, instead of one track after another: a pursuer that is the fastest for two tracks
     takes the one where it matters more. Pairs with no interception are never made.
     ``times`` is read for the pairs of ``pursuers`` and ``tracks`` only.

@@ -3,8 +3,8 @@
 A visibility graph: the free space's boundary vertices, joined where the straight segment
 between them stays in the free space. The map is static, so the vertex graph is built once;
 a query only joins the start and the goal to the vertices they see (one vectorised
-visibility test), then runs A* with the straight-line distance to the goal as its heuristic
-(:func:`shortest_path`). The route is a shortest
+visibility test), then searches it (:func:`shortest_path`: A*, the straight line to the
+goal its heuristic). The route is a shortest
 path among polygonal obstacles (Lozano-Perez and Wesley), so it needs no smoothing. Other
 robots are discs a query may give: segments that pass closer to one than its clearance are
 not used (robots get no vertices of their own, so the route goes around them by the map's
@@ -136,8 +136,8 @@ class DetourPlanner:
             idx = np.flatnonzero(seen)
             seen[idx] = self._covers(here[idx], self._xy[idx], None, idx)
             idx = np.flatnonzero(seen)
-            # At least 1e-12: a start on a vertex (scipy's sparse graphs, which this search
-            # replaced, had no zero weights; the routes stay the same).
+            # At least 1e-12 (a start or goal on a vertex): the lengths of routes before the
+            # search replaced scipy's sparse graphs, which hold no zero weight.
             lengths = np.maximum(np.hypot(*(self._xy[idx] - np.asarray(p)).T), 1e-12)
             legs.append(dict(zip(idx.tolist(), lengths.tolist())))
         # The heuristic is the same hypot as a last leg: the straight line to the goal.
@@ -158,8 +158,10 @@ def shortest_path(adjacent: Sequence[Sequence[tuple[int, float, int]]], usable: 
     that see the goal to it; ``to_goal[v]`` the straight-line distance from v to the goal,
     A*'s heuristic: never more than a path's length, so the first path to reach the goal
     is a shortest one (to rounding; a vertex is searched again if a shorter way to it is
-    found after, which a heuristic consistent but for rounding may need). Ties go the way
-    the heap (length bound, length, vertex) orders them: deterministically.
+    found after, which a heuristic consistent but for rounding may need). Of routes of
+    exactly equal length (a symmetric map) it takes the one the heap's order (length bound,
+    length, vertex) meets first: always the same, not always the one scipy's Dijkstra,
+    which this search replaced, took.
     """
     goal = -1
     dist = dict(first)

@@ -1,10 +1,11 @@
 """Global nearest neighbour association of one sensor's detections at one instant.
 
 After Stone Soup's ``GNNWith2DAssignment``: every (track, detection) hypothesis the
-hypothesiser lets through is a cost, and an optimal assignment (scipy's Hungarian solver)
-gives each detection at most one track and each track at most one detection, at the least
-total cost. Calling it once per sampling instant *and sensor* lets a track take one
-detection from each of two overlapping discs that see its target at once; a track that
+hypothesiser lets through is a cost, and an optimal assignment
+(:mod:`mp_msgs_py.optimal_assignment`: scipy's Hungarian solver for more than one detection
+and track) gives each detection at most one track and each track at most one detection, at
+the least total cost. Calling it once per sampling instant *and sensor* lets a track take
+one detection from each of two overlapping discs that see its target at once; a track that
 already holds that sensor's detection of that instant (late, re-sent input) takes none.
 """
 
