@@ -4,6 +4,7 @@ import math
 
 from hypothesis import given, settings, strategies as st
 import numpy as np
+import pytest
 
 from mp_msgs_py.workspace import exit_time
 from mp_pursuit import intercept
@@ -152,3 +153,15 @@ def test_solve_many_meets_every_ending():
     assert [s.status for s in many] == [Status.ALREADY_THERE, Status.TOO_FAST,
                                         Status.LEAVES_FIRST, Status.OK, Status.TOO_FAST]
     assert [repr(s) for s in many] == [repr(solve(*p)) for p in problems]
+
+
+def test_a_target_all_but_as_fast_with_no_horizon_is_solved_in_bounded_memory():
+    """Its guaranteed horizon is some 1e12 s: the scan takes a coarser step, not 1e17 points."""
+    for tx, ty in ((9.0, 0.0), (0.0, 1.0)):
+        sol = solve(0.0, 0.0, 0.0, 0.6, 1.0, tx, ty, 0.0, 0.5999999999999999, math.inf)
+        assert sol.status is Status.OK
+        length, _ = path_length(0.0, 0.0, 0.0, 0.6, sol.turn, sol.x, sol.y)
+        assert float(length) / 0.6 == pytest.approx(sol.time, rel=1e-6)  # L(delta(t)) = v t
+        many = intercept.solve_many([intercept.Problem(0.0, 0.0, 0.0, 0.6, 1.0, tx, ty, 0.0,
+                                                       0.5999999999999999, math.inf)])
+        assert repr(many[0]) == repr(sol)

@@ -29,6 +29,8 @@ import numpy as np
 TWO_PI = 2.0 * math.pi
 STILL = 1e-12
 """Target speed (m/s) below which the solver treats a target as standing still."""
+MAX_SCAN = 1_000_000
+"""The most coarse scan points (a horizon over 1000 s at the finest step: never in S)."""
 
 
 class Status(Enum):
@@ -340,8 +342,12 @@ def _prepare(p: Problem) -> tuple[Optional[Interception], float, float, float]:
         horizon = min(horizon, 1.01 * (2.0 * math.pi * r + r + d) / (p.v_max - speed) + 1.0)
     elif not math.isfinite(horizon):
         return Interception(Status.TOO_FAST), r, horizon, 0.0  # no bound on where to look
-    # The scan step: the time the target needs to move a tenth of the turn radius.
-    scan = max(1e-3, min(0.1 * r / max(speed, 1e-9), 0.5, horizon / 4.0))
+    # The scan step: the time the target needs to move a tenth of the turn radius; coarser
+    # where that would be more than MAX_SCAN points (a target all but as fast as the
+    # pursuer, with no horizon, can take aeons: its bound would fill any memory). Between
+    # the jumps, sampled densely apart, g only decreases, so the first root's bracket is
+    # found at any step.
+    scan = max(1e-3, min(0.1 * r / max(speed, 1e-9), 0.5, horizon / 4.0), horizon / MAX_SCAN)
     return None, r, horizon, scan
 
 
