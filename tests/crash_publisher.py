@@ -1,0 +1,65 @@
+"""The publisher of test_bag_crash, in a process of its own.
+
+Usage: ``crash_publisher.py TOPIC SUBSCRIBERS SECONDS LOG``. Publishes std_msgs/Header at
+200 Hz on TOPIC (stamp: the wall time, frame_id: a count). Once SUBSCRIBERS subscriptions
+are matched it prints ``subscribed <wall time>`` and goes on for SECONDS more; then it writes
+``<count> <wall time>`` for every message sent to LOG and exits.
+
+Why a process and not a node in pytest's: the recorders it talks to are killed with SIGKILL
+while matched over shared memory, and once (CI, session 10) Fast DDS crashed the pytest
+process in the teardown that followed (a segfault in ``destroy_node``), ending the whole
+suite. Here such a crash would end only this process, and its log is written before.
+"""
+
+import os
+import sys
+import time
+
+
+def main() -> int:
+    from builtin_interfaces.msg import Time
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from std_msgs.msg import Header
+
+    topic, subscribers, seconds, log = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), \
+        sys.argv[4]
+    rclpy.init()
+    node = Node('crash_publisher')
+    pub = node.create_publisher(Header, topic, 100)
+    sent: list[tuple[int, float]] = []
+
+    def _on_tick() -> None:
+        now = time.time()
+        sec = int(now)
+        pub.publish(Header(frame_id=str(len(sent)),
+                           stamp=Time(sec=sec, nanosec=int((now - sec) * 1e9))))
+        sent.append((len(sent), now))
+
+    node.create_timer(0.005, _on_tick)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    deadline = time.monotonic() + 60.0  # the recorders' start, on a loaded machine
+    while pub.get_subscription_count() < subscribers:
+        if time.monotonic() > deadline:
+            print(f'only {pub.get_subscription_count()} of {subscribers} subscribed',
+                  flush=True)
+            return 1
+        executor.spin_once(timeout_sec=0.01)
+    print(f'subscribed {time.time()!r}', flush=True)
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+    with open(log, 'w') as f:
+        f.writelines(f'{n} {at!r}\n' for n, at in sent)
+        f.flush()
+        os.fsync(f.fileno())
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
