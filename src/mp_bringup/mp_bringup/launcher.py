@@ -192,6 +192,8 @@ def node_parameters(assignments: Sequence[str]) -> dict[str, dict[str, Any]]:
         ConfigError: naming the assignment and why it cannot work.
 
     """
+    if not assignments:
+        return {}  # and no import of the nodes' modules (rclpy) for a run in process
     from mp_bringup.runner import STAGE_CONFIGS
     from mp_sim.sim_node import SimNodeConfig
     from mp_tracker.tracker_node import TrackerNodeConfig
@@ -748,15 +750,16 @@ def main(argv: Optional[list[str]] = None) -> int:
         print(f'marco_polo: error: {exc}', file=sys.stderr)
         return 2
     if args.in_process:
-        from mp_bringup.report import write_report
+        from mp_bringup.report_ahead import ReportAhead
         from mp_bringup.runner import run_in_process, stage_configs
         print(f'marco_polo: {scenario.name}: in-process runner -> {output}')
-        try:
-            run_data = run_in_process(scenario, stage_configs(params))
-        except KeyboardInterrupt:
-            print('marco_polo: interrupted (exit 130)')
-            return 130
-        report = write_report(scenario, run_data, output, args.animation)
+        with ReportAhead() as reporter:  # imports the plotting alongside the run
+            try:
+                run_data = run_in_process(scenario, stage_configs(params))
+            except KeyboardInterrupt:
+                print('marco_polo: interrupted (exit 130)')
+                return 130
+            report = reporter.write(scenario, run_data, output, args.animation)
         print(report.text)
         print('marco_polo: run completed (exit 0)')
         return 0

@@ -5,16 +5,10 @@ import json
 import math
 from pathlib import Path
 
-import matplotlib
-from matplotlib.animation import FuncAnimation, PillowWriter
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.patches import Circle
 import numpy as np
 
 from mp_bringup.run_data import attribute_detections, detection_events, load_run, RunData
 from mp_msgs_py.scenario import Scenario
-from mp_planner.figures import draw_workspace
 
 OBSTACLE_COLOUR = '0.3'
 """Lighter than the planner's figures: the run's paths cross the obstacles' area."""
@@ -94,8 +88,30 @@ def summary_text(s: dict) -> str:
     return '\n'.join(lines)
 
 
+def prepare_plotting() -> None:
+    """Import what the figures need and render a text once (matplotlib loads its font then).
+
+    Some 0.3-0.5 s, otherwise spent on the first figure: :mod:`mp_bringup.report_ahead`
+    calls it in a worker while the run goes. The summary (and the module's import) does not
+    need matplotlib: the mission benchmark reads :func:`summarize_run` without it.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    import matplotlib.patches  # noqa: F401  (imported for the figures that follow)
+
+    import mp_planner.figures  # noqa: F401
+    fig = Figure(figsize=(1, 1))
+    fig.text(0.5, 0.5, 'T0 P1: 120 s')
+    FigureCanvasAgg(fig).draw()
+
+
 def draw_run(scenario: Scenario, run: RunData, path: Path) -> None:
     """Draw the run: workspace, obstacles, sensor discs, target tracks, pursuer paths."""
+    import matplotlib
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Circle
+
+    from mp_planner.figures import draw_workspace
     fig = Figure(figsize=(7, 7))
     ax = fig.subplots()
     draw_workspace(ax, scenario, obstacle_colour=OBSTACLE_COLOUR)
@@ -133,6 +149,13 @@ def draw_run(scenario: Scenario, run: RunData, path: Path) -> None:
 def animate_run(scenario: Scenario, run: RunData, path: Path, frame_step: float = 1.0,
                 fps: int = 10) -> int:
     """Write the run as a GIF, one frame per ``frame_step`` sim seconds; return the frames."""
+    import matplotlib
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Circle
+
+    from mp_planner.figures import draw_workspace
     fig = Figure(figsize=(5, 5), dpi=70)
     FigureCanvasAgg(fig)
     ax = fig.subplots()

@@ -1,0 +1,158 @@
+"""A run's report written by a process forked before the run, on the second core.
+
+The report's figure needs matplotlib, whose import (0.3-0.4 s) is a sixth of a whole
+in-process default run. :class:`ReportAhead` forks a worker before the run that imports
+:mod:`mp_bringup.report` while the run goes on in this process, then hands it the run (a
+pickle over a pipe) to write: the same :func:`mp_bringup.report.write_report`, the same
+files. The worker ends with ``os._exit`` once its answer is sent, so that no one waits for
+an interpreter's teardown. Where no worker can be had (no ``fork``, a worker that died or
+could not import) the report is written in this process, as it was; an error of the report
+itself (an output folder that cannot be written) is raised here as it would have been.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import pickle
+import signal
+import sys
+from typing import BinaryIO, Optional, TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from mp_bringup.report import Report
+    from mp_bringup.run_data import RunData
+    from mp_msgs_py.scenario import Scenario
+
+
+def _write_report(scenario: Scenario, run: RunData, output: Path, animation: bool) -> Report:
+    from mp_bringup.report import write_report
+    return write_report(scenario, run, output, animation)
+
+
+def _serve(jobs: BinaryIO, answers: BinaryIO) -> None:
+    """Be the worker: import the plotting, write the one report it is sent, answer."""
+    # Ctrl-C reaches the whole process group; the launcher handles it and ends the worker.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        from mp_bringup.report import prepare_plotting
+        prepare_plotting()
+    except BaseException as exc:  # the launcher's own import of it will say why
+        answer = ('unavailable', repr(exc))
+    else:
+        try:
+            job = pickle.load(jobs)
+        except EOFError:  # given up on (an interrupted or failed run)
+            return
+        try:
+            answer = ('report', _write_report(*job))
+        except Exception as exc:  # raised in the launcher as it would have been there
+            answer = ('error', exc)
+    try:
+        pickle.dump(answer, answers)
+    except Exception:  # an exception that does not pickle: the launcher writes the report
+        pickle.dump(('unavailable', 'answer did not pickle'), answers)
+    answers.flush()
+
+
+class ReportAhead:
+    """Write a run's report in a worker process that imported the plotting while the run went.
+
+    Make it before the run and call :meth:`write` once the run is done, or :meth:`close` to
+    give up; as a context manager it closes itself.
+    """
+
+    def __init__(self) -> None:
+        self._pid: Optional[int] = None
+        self._sent = False
+        self._jobs: Optional[BinaryIO] = None
+        self._answers: Optional[BinaryIO] = None
+        if not hasattr(os, 'fork'):
+            return
+        job_r, job_w = os.pipe()
+        ans_r, ans_w = os.pipe()
+        # What is buffered now would be written twice, by both processes.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        try:
+            pid = os.fork()
+        except OSError:
+            for fd in (job_r, job_w, ans_r, ans_w):
+                os.close(fd)
+            return
+        if pid == 0:  # the worker
+            code = 0
+            try:
+                os.close(job_w)
+                os.close(ans_r)
+                with os.fdopen(job_r, 'rb') as jobs, os.fdopen(ans_w, 'wb') as answers:
+                    _serve(jobs, answers)
+            except BaseException:
+                code = 1
+            finally:
+                sys.stdout.flush()
+                sys.stderr.flush()
+                os._exit(code)  # no teardown of the launcher's copy: nothing of it is ours
+        os.close(job_r)
+        os.close(ans_w)
+        self._pid = pid
+        self._jobs = os.fdopen(job_w, 'wb')
+        self._answers = os.fdopen(ans_r, 'rb')
+
+    @property
+    def ahead(self) -> bool:
+        """Whether a worker is there to write the report (else :meth:`write` does it here)."""
+        return self._pid is not None
+
+    @property
+    def pid(self) -> Optional[int]:
+        """The worker's process id (None: there is none, or no more)."""
+        return self._pid
+
+    def write(self, scenario: Scenario, run: RunData, output: Path,
+              animation: bool = True) -> Report:
+        """Write the report of ``run`` (see :func:`mp_bringup.report.write_report`)."""
+        answer = None
+        if self._pid is not None:
+            try:
+                self._sent = True
+                pickle.dump((scenario, run, output, animation), self._jobs)
+                self._jobs.close()
+                answer = pickle.load(self._answers)
+            except (OSError, EOFError, pickle.UnpicklingError):
+                answer = None  # the worker died (killed, out of memory)
+            finally:
+                self.close()
+        if answer is not None and answer[0] == 'report':
+            return answer[1]
+        if answer is not None and answer[0] == 'error':
+            raise answer[1]
+        return _write_report(scenario, run, output, animation)
+
+    def close(self) -> None:
+        """End the worker (idle or not); a later :meth:`write` writes in this process."""
+        pid, self._pid = self._pid, None
+        for f in (self._jobs, self._answers):
+            if f is not None:
+                try:
+                    f.close()
+                except OSError:
+                    pass
+        self._jobs = self._answers = None
+        if pid is not None:
+            if not self._sent:  # nothing for it to do (an interrupted run): not waited for
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+            # Reaped (no zombie); a worker that answered is already ending (os._exit).
+            try:
+                os.waitpid(pid, 0)
+            except ChildProcessError:
+                pass
+
+    def __enter__(self) -> ReportAhead:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

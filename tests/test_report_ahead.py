@@ -1,0 +1,100 @@
+"""The report written by a worker forked before the run (mp_bringup.report_ahead)."""
+
+from dataclasses import replace
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from mp_bringup import report_ahead
+from mp_bringup.report import write_report
+from mp_bringup.report_ahead import ReportAhead
+from mp_bringup.runner import run_in_process
+from mp_msgs_py.scenario import load_scenario
+
+
+@pytest.fixture(scope='module')
+def short_run():
+    scenario = replace(load_scenario('paper'), duration=12.0)
+    return scenario, run_in_process(scenario)
+
+
+def files(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def alive(pid: int) -> bool:
+    return os.waitpid(pid, os.WNOHANG) == (0, 0)
+
+
+@pytest.mark.parametrize('animation', [False, True])
+def test_the_report_written_ahead_is_the_one_written_here(short_run, tmp_path, animation,
+                                                          monkeypatch):
+    scenario, run = short_run
+    here, ahead = tmp_path / 'here', tmp_path / 'ahead'
+    here.mkdir()
+    ahead.mkdir()
+    expected = write_report(scenario, run, here, animation)
+    with ReportAhead() as reporter:
+        assert reporter.ahead
+
+        def not_here(*args):
+            raise AssertionError('written in this process, not by the worker')
+        # The worker is a copy of this process from before: it keeps the real one.
+        monkeypatch.setattr(report_ahead, '_write_report', not_here)
+        got = reporter.write(scenario, run, ahead, animation)
+        assert not reporter.ahead and reporter.pid is None  # one report per worker
+    assert (got.text, got.summary, got.figure) == (expected.text, expected.summary,
+                                                    ahead / 'run.png')
+    assert files(ahead) == files(here)
+    assert sorted(files(here)) == sorted(['run.png', 'summary.json', 'summary.txt'] +
+                                         (['run.gif'] if animation else []))
+
+
+def test_a_worker_that_died_leaves_the_report_to_this_process(short_run, tmp_path):
+    scenario, run = short_run
+    here, ahead = tmp_path / 'here', tmp_path / 'ahead'
+    here.mkdir()
+    ahead.mkdir()
+    write_report(scenario, run, here, False)
+    reporter = ReportAhead()
+    os.kill(reporter.pid, signal.SIGKILL)
+    got = reporter.write(scenario, run, ahead, False)
+    assert got.figure == ahead / 'run.png' and files(ahead) == files(here)
+
+
+def test_an_error_of_the_report_is_raised_here_as_it_would_be(short_run, tmp_path):
+    scenario, run = short_run
+    missing = tmp_path / 'no' / 'such' / 'folder'
+    with pytest.raises(FileNotFoundError) as here:
+        write_report(scenario, run, missing, False)
+    with ReportAhead() as reporter, pytest.raises(FileNotFoundError) as ahead:
+        reporter.write(scenario, run, missing, False)
+    assert str(ahead.value) == str(here.value)
+
+
+def test_the_worker_ignores_ctrl_c_and_close_ends_it(short_run, tmp_path):
+    scenario, run = short_run
+    reporter = ReportAhead()
+    pid = reporter.pid
+    os.kill(pid, signal.SIGINT)  # as Ctrl-C reaches the whole process group
+    time.sleep(0.3)
+    assert alive(pid)
+    reporter.close()  # a run given up on: no report, the worker ended and reaped
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, os.WNOHANG)
+    assert not reporter.ahead
+    got = reporter.write(scenario, run, tmp_path, False)  # then written here
+    assert got.figure.exists()
+
+
+def test_the_summary_and_the_benchmark_need_no_matplotlib():
+    code = ('import sys, mp_bringup.report, mp_bringup.mission_metrics\n'
+            'print(sorted(m for m in sys.modules if m.split(".")[0] == "matplotlib"))')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=60, check=True).stdout
+    assert out.strip() == '[]'
