@@ -30,10 +30,11 @@ from mp_bringup.bag import BagWriter, CHUNK_SECONDS, is_complete, messages, repa
 from mp_msgs_py.scenario import scenario_path
 
 KILLS = 12
-MARGIN = 1.5 * CHUNK_SECONDS + 0.5
-"""Seconds before the kill from which on messages may be lost: a chunk goes to the file
-within CHUNK_SECONDS and a half of its first message, and 0.5 s for 14 processes' delivery on
-2 cores (a loaded machine once lost 1.005 s against a bound of 1.0 s)."""
+MARGIN = CHUNK_SECONDS + CHUNK_SECONDS / 2 + 0.5
+"""Seconds before the kill from which on messages may be lost: a chunk goes to the file once
+CHUNK_SECONDS old, at the next message or at the recorder's flush timer (every
+CHUNK_SECONDS / 2), and 0.5 s for 14 processes' delivery on 2 cores (a loaded machine once
+lost 1.005 s against a bound of 1.0 s)."""
 
 
 def mcap_messages(bag: Path) -> list[tuple[str, object]]:
@@ -107,36 +108,48 @@ def test_a_recorder_killed_at_random_moments_leaves_bags_that_repair(ros_domain,
     env = subprocess_env(ros_domain, tmp_path)
     topic = '/crash/seq'
     bags = [tmp_path / f'bag_{k}' for k in range(KILLS)]
-    recorders = [subprocess.Popen([str(BIN / 'recorder'), '--ros-args', '-p',
-                                   f'output:={bag}'], env=env, stdout=subprocess.DEVNULL,
-                                  stderr=subprocess.STDOUT) for bag in bags]
     at = sorted((rng.uniform(0.3, 4.0), k) for k in range(KILLS))
-    log = tmp_path / 'sent.txt'
-    publisher = subprocess.Popen(
-        [sys.executable, str(PUBLISHER), topic, str(KILLS), str(at[-1][0] + 1.0), str(log)],
-        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    log, chatter = tmp_path / 'sent.txt', tmp_path / 'publisher.txt'
+    procs: list[subprocess.Popen] = []
     kills = {}
     try:
-        line = publisher.stdout.readline()  # bounded: the publisher gives up after 60 s
-        assert line.startswith('subscribed '), f'the recorders never all subscribed: {line}'
-        start, subscribed = time.monotonic(), float(line.split()[1])
+        recorders = [subprocess.Popen([str(BIN / 'recorder'), '--ros-args', '-p',
+                                       f'output:={bag}'], env=env, stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.STDOUT) for bag in bags]
+        procs += recorders
+        # It publishes on well past the last kill: how soon this reads its line is not
+        # the recorders' loss. Its stderr (DDS's complaints) goes to a file of its own.
+        with open(chatter, 'w') as err:
+            publisher = subprocess.Popen(
+                [sys.executable, str(PUBLISHER), topic, str(KILLS),
+                 str(at[-1][0] + MARGIN + 5.0), str(log)],
+                env=env, stdout=subprocess.PIPE, stderr=err, text=True)
+        procs.append(publisher)
+        lines = []  # bounded: the publisher says so and ends if not all subscribe in 60 s
+        while not (lines and lines[-1].startswith('subscribed ')):
+            line = publisher.stdout.readline()
+            assert line, f'the recorders never all subscribed: {lines} {chatter.read_text()}'
+            lines.append(line)
+        start, subscribed = time.monotonic(), float(lines[-1].split()[1])
         for when, k in at:
             time.sleep(max(0.0, start + when - time.monotonic()))
             kills[k] = time.time()
             recorders[k].send_signal(signal.SIGKILL)
         for rec in recorders:
             rec.wait(timeout=10)
-        out, _ = publisher.communicate(timeout=30)
+        publisher.communicate(timeout=60)
     finally:
-        for proc in (*recorders, publisher):
+        for proc in procs:
             proc.kill()
+        for proc in procs:
             proc.wait(timeout=10)
     # Its log is written before its ROS teardown; a crash after it is Fast DDS's, not the
     # recorders': said, not failed on.
-    assert log.exists(), f'the publisher ended ({publisher.returncode}) without its log: {out}'
+    assert log.exists(), \
+        f'the publisher ended ({publisher.returncode}) without its log: {chatter.read_text()}'
     if publisher.returncode != 0:
-        warnings.warn(f'the publisher crashed after its log ({publisher.returncode}): {out}',
-                      stacklevel=1)
+        warnings.warn(f'the publisher crashed after its log ({publisher.returncode}): '
+                      f'{chatter.read_text()[-2000:]}', stacklevel=1)
     sent = [(int(n), float(t)) for n, t in (row.split() for row in log.read_text().splitlines())]
     lost = []
     for k, bag in enumerate(bags):

@@ -42,8 +42,6 @@ def test_the_report_written_ahead_is_the_one_written_here(short_run, tmp_path, a
     with ReportAhead() as reporter:
         assert reporter.ahead
 
-        def not_here(*args):
-            raise AssertionError('written in this process, not by the worker')
         # The worker is a copy of this process from before: it keeps the real one.
         monkeypatch.setattr(report_ahead, '_write_report', not_here)
         got = reporter.write(scenario, run, ahead, animation)
@@ -67,14 +65,74 @@ def test_a_worker_that_died_leaves_the_report_to_this_process(short_run, tmp_pat
     assert got.figure == ahead / 'run.png' and files(ahead) == files(here)
 
 
-def test_an_error_of_the_report_is_raised_here_as_it_would_be(short_run, tmp_path):
+def not_here(*args):
+    raise AssertionError('written in this process, not by the worker')
+
+
+def test_an_error_of_the_report_is_raised_here_as_it_would_be(short_run, tmp_path,
+                                                               monkeypatch):
     scenario, run = short_run
     missing = tmp_path / 'no' / 'such' / 'folder'
     with pytest.raises(FileNotFoundError) as here:
         write_report(scenario, run, missing, False)
-    with ReportAhead() as reporter, pytest.raises(FileNotFoundError) as ahead:
-        reporter.write(scenario, run, missing, False)
+    with ReportAhead() as reporter:
+        monkeypatch.setattr(report_ahead, '_write_report', not_here)  # the worker's, below
+        with pytest.raises(FileNotFoundError) as ahead:
+            reporter.write(scenario, run, missing, False)
     assert str(ahead.value) == str(here.value)
+    assert any('in the report worker' in note for note in ahead.value.__notes__)
+
+
+class OddError(Exception):
+    """An exception that pickles but does not unpickle (its __init__ takes two)."""
+
+    def __init__(self, a, b):
+        super().__init__(f'{a} {b}')
+
+
+def test_an_answer_that_does_not_unpickle_leaves_the_report_to_this_process(short_run,
+                                                                            tmp_path,
+                                                                            monkeypatch):
+    scenario, run = short_run
+
+    def odd(*args):
+        raise OddError(1, 2)
+    monkeypatch.setattr(report_ahead, '_write_report', odd)
+    reporter = ReportAhead()  # the worker's copy raises OddError
+    monkeypatch.undo()
+    got = reporter.write(scenario, run, tmp_path, False)
+    assert got.figure == tmp_path / 'run.png' and got.figure.exists()
+
+
+def test_ctrl_c_while_the_worker_writes_ends_it_at_once(short_run, tmp_path, monkeypatch):
+    scenario, run = short_run
+    late = tmp_path / 'written_late'
+
+    def slow(*args):  # a report that takes long (a long run's GIF)
+        time.sleep(30.0)
+        late.write_text('the worker wrote on after the launcher gave up')
+    monkeypatch.setattr(report_ahead, '_write_report', slow)
+    reporter = ReportAhead()  # the worker's copy is the slow one
+    monkeypatch.undo()
+    pid = reporter.pid
+    fired = []
+
+    def interrupt(signum, frame):
+        fired.append(time.monotonic())
+        raise KeyboardInterrupt
+    previous = signal.signal(signal.SIGALRM, interrupt)
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 1.0)
+        with pytest.raises(KeyboardInterrupt):
+            reporter.write(scenario, run, tmp_path, True)
+        ended = time.monotonic()
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
+    assert fired and ended - fired[0] < 0.5  # not the worker's 30 s
+    with pytest.raises(ChildProcessError):  # killed and reaped: it writes nothing more
+        os.waitpid(pid, os.WNOHANG)
+    assert not late.exists() and not reporter.ahead
 
 
 def test_the_worker_ignores_ctrl_c_and_close_ends_it(short_run, tmp_path):

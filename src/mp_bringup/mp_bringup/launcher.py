@@ -756,10 +756,10 @@ def main(argv: Optional[list[str]] = None) -> int:
         with ReportAhead() as reporter:  # imports the plotting alongside the run
             try:
                 run_data = run_in_process(scenario, stage_configs(params))
+                report = reporter.write(scenario, run_data, output, args.animation)
             except KeyboardInterrupt:
                 print('marco_polo: interrupted (exit 130)')
                 return 130
-            report = reporter.write(scenario, run_data, output, args.animation)
         print(report.text)
         print('marco_polo: run completed (exit 0)')
         return 0

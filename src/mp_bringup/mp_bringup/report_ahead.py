@@ -1,13 +1,16 @@
 """A run's report written by a process forked before the run, on the second core.
 
-The report's figure needs matplotlib, whose import (0.3-0.4 s) is a sixth of a whole
-in-process default run. :class:`ReportAhead` forks a worker before the run that imports
-:mod:`mp_bringup.report` while the run goes on in this process, then hands it the run (a
-pickle over a pipe) to write: the same :func:`mp_bringup.report.write_report`, the same
-files. The worker ends with ``os._exit`` once its answer is sent, so that no one waits for
-an interpreter's teardown. Where no worker can be had (no ``fork``, a worker that died or
-could not import) the report is written in this process, as it was; an error of the report
-itself (an output folder that cannot be written) is raised here as it would have been.
+The report's figure needs matplotlib, whose import and first text (0.3-0.5 s) are a sixth
+of a whole in-process default run. :class:`ReportAhead` forks a worker before the run that
+does them (:func:`mp_bringup.report.prepare_plotting`) while the run goes on in this
+process, then hands it the run (a pickle over a pipe) to write: the same
+:func:`mp_bringup.report.write_report`, the same files. The worker ends with ``os._exit``
+once its answer is sent, so that no one waits for an interpreter's teardown, and is killed
+if the launcher stops waiting for it (Ctrl-C) or gives the run up. Where no worker can be
+had (not Linux: fork without exec is unsafe on macOS; a worker that died, could not import
+or whose answer does not come back) the report is written in this process, as it was; an
+error of the report itself (an output folder that cannot be written) is raised here as it
+would have been, with the worker's traceback as a note.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from pathlib import Path
 import pickle
 import signal
 import sys
+import traceback
 from typing import BinaryIO, Optional, TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -30,28 +34,35 @@ def _write_report(scenario: Scenario, run: RunData, output: Path, animation: boo
     return write_report(scenario, run, output, animation)
 
 
-def _serve(jobs: BinaryIO, answers: BinaryIO) -> None:
-    """Be the worker: import the plotting, write the one report it is sent, answer."""
-    # Ctrl-C reaches the whole process group; the launcher handles it and ends the worker.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def _answer(jobs: BinaryIO) -> Optional[tuple]:
+    """Import the plotting, write the one report sent on ``jobs``; None: none was sent."""
     try:
         from mp_bringup.report import prepare_plotting
         prepare_plotting()
     except BaseException as exc:  # the launcher's own import of it will say why
-        answer = ('unavailable', repr(exc))
-    else:
-        try:
-            job = pickle.load(jobs)
-        except EOFError:  # given up on (an interrupted or failed run)
-            return
-        try:
-            answer = ('report', _write_report(*job))
-        except Exception as exc:  # raised in the launcher as it would have been there
-            answer = ('error', exc)
+        return ('unavailable', repr(exc))
     try:
-        pickle.dump(answer, answers)
-    except Exception:  # an exception that does not pickle: the launcher writes the report
-        pickle.dump(('unavailable', 'answer did not pickle'), answers)
+        job = pickle.load(jobs)
+    except EOFError:  # given up on (an interrupted or failed run)
+        return None
+    try:
+        return ('report', _write_report(*job))
+    except Exception as exc:  # raised in the launcher as it would have been there
+        exc.add_note('in the report worker:\n' + ''.join(traceback.format_exc()))
+        return ('error', exc)
+
+
+def _serve(jobs: BinaryIO, answers: BinaryIO) -> None:
+    """Be the worker: answer the job (a report, an error, or why it cannot)."""
+    answer = _answer(jobs)
+    if answer is None:
+        return
+    try:
+        data = pickle.dumps(answer)
+        pickle.loads(data)  # an exception that pickles may still not unpickle (its __init__)
+    except Exception as exc:
+        data = pickle.dumps(('unavailable', f'the answer does not pickle: {exc!r}'))
+    answers.write(data)
     answers.flush()
 
 
@@ -64,10 +75,10 @@ class ReportAhead:
 
     def __init__(self) -> None:
         self._pid: Optional[int] = None
-        self._sent = False
+        self._answered = False
         self._jobs: Optional[BinaryIO] = None
         self._answers: Optional[BinaryIO] = None
-        if not hasattr(os, 'fork'):
+        if not sys.platform.startswith('linux'):
             return
         job_r, job_w = os.pipe()
         ans_r, ans_w = os.pipe()
@@ -80,19 +91,22 @@ class ReportAhead:
             for fd in (job_r, job_w, ans_r, ans_w):
                 os.close(fd)
             return
-        if pid == 0:  # the worker
-            code = 0
+        if pid == 0:  # the worker: it must never return into the launcher's code
+            code = 1
             try:
+                # Ctrl-C reaches the whole process group: the launcher handles it.
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
                 os.close(job_w)
                 os.close(ans_r)
                 with os.fdopen(job_r, 'rb') as jobs, os.fdopen(ans_w, 'wb') as answers:
                     _serve(jobs, answers)
-            except BaseException:
-                code = 1
+                code = 0
             finally:
-                sys.stdout.flush()
-                sys.stderr.flush()
-                os._exit(code)  # no teardown of the launcher's copy: nothing of it is ours
+                try:
+                    sys.stdout.flush()
+                    sys.stderr.flush()
+                finally:
+                    os._exit(code)  # no teardown of the launcher's copy: nothing of it is ours
         os.close(job_r)
         os.close(ans_w)
         self._pid = pid
@@ -115,14 +129,14 @@ class ReportAhead:
         answer = None
         if self._pid is not None:
             try:
-                self._sent = True
                 pickle.dump((scenario, run, output, animation), self._jobs)
                 self._jobs.close()
                 answer = pickle.load(self._answers)
-            except (OSError, EOFError, pickle.UnpicklingError):
-                answer = None  # the worker died (killed, out of memory)
+                self._answered = True
+            except Exception:  # the worker died, or the job or answer did not pickle
+                answer = None
             finally:
-                self.close()
+                self.close()  # also on Ctrl-C while waiting: the worker is killed
         if answer is not None and answer[0] == 'report':
             return answer[1]
         if answer is not None and answer[0] == 'error':
@@ -130,7 +144,11 @@ class ReportAhead:
         return _write_report(scenario, run, output, animation)
 
     def close(self) -> None:
-        """End the worker (idle or not); a later :meth:`write` writes in this process."""
+        """End the worker; a later :meth:`write` writes in this process.
+
+        A worker that has not answered (still importing, writing, or with nothing to do)
+        is killed, so that nothing writes into the output once the launcher has gone.
+        """
         pid, self._pid = self._pid, None
         for f in (self._jobs, self._answers):
             if f is not None:
@@ -139,17 +157,18 @@ class ReportAhead:
                 except OSError:
                     pass
         self._jobs = self._answers = None
-        if pid is not None:
-            if not self._sent:  # nothing for it to do (an interrupted run): not waited for
-                try:
-                    os.kill(pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-            # Reaped (no zombie); a worker that answered is already ending (os._exit).
+        if pid is None:
+            return
+        if not self._answered:
             try:
-                os.waitpid(pid, 0)
-            except ChildProcessError:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
                 pass
+        # Reaped (no zombie): killed, or ending since it answered (os._exit).
+        try:
+            os.waitpid(pid, 0)
+        except ChildProcessError:
+            pass
 
     def __enter__(self) -> ReportAhead:
         return self
