@@ -83,22 +83,27 @@ def test_an_error_of_the_report_is_raised_here_as_it_would_be(short_run, tmp_pat
     assert any('in the report worker' in note for note in ahead.value.__notes__)
 
 
-class OddError(Exception):
-    """An exception that pickles but does not unpickle (its __init__ takes two)."""
+def refuse():
+    raise RuntimeError('this does not unpickle')
 
-    def __init__(self, a, b):
-        super().__init__(f'{a} {b}')
+
+class Unpicklable:
+    """Pickles, and fails to unpickle.
+
+    An exception whose __init__ takes other arguments than its args does so too, unless a
+    library mends exceptions' pickling (tblib's, which distributed installs, in the suite).
+    """
+
+    def __reduce__(self):
+        return refuse, ()
 
 
 def test_an_answer_that_does_not_unpickle_leaves_the_report_to_this_process(short_run,
                                                                             tmp_path,
                                                                             monkeypatch):
     scenario, run = short_run
-
-    def odd(*args):
-        raise OddError(1, 2)
-    monkeypatch.setattr(report_ahead, '_write_report', odd)
-    reporter = ReportAhead()  # the worker's copy raises OddError
+    monkeypatch.setattr(report_ahead, '_write_report', lambda *args: Unpicklable())
+    reporter = ReportAhead()  # the worker's copy answers with it
     monkeypatch.undo()
     got = reporter.write(scenario, run, tmp_path, False)
     assert got.figure == tmp_path / 'run.png' and got.figure.exists()
