@@ -137,7 +137,7 @@ def test_a_pursuit_stopped_past_the_lockstep_timeout_makes_a_degraded_run(tmp_pa
     status = json.loads((out / 'sim_status.json').read_text())
     steps = status['timed_out_steps']
     assert status['lockstep_timeouts'] == len(steps) >= 2  # 2.6 s stopped, 1 s timeout
-    assert all(late == [2] for _, late in steps)
+    assert all(late == [2] for _, late in steps), steps
     assert all(2.0 <= t <= 6.0 for t, _ in steps)
     line = next(ln for ln in text.splitlines() if 'the run is degraded' in ln)
     assert f'{len(steps)} lockstep timeouts' in line and 'pursuer_2' in line
