@@ -136,9 +136,13 @@ def test_a_pursuit_stopped_past_the_lockstep_timeout_makes_a_degraded_run(tmp_pa
     assert text.rstrip().endswith('marco_polo: run degraded (exit 3)'), text[-2000:]
     status = json.loads((out / 'sim_status.json').read_text())
     steps = status['timed_out_steps']
-    assert status['lockstep_timeouts'] == len(steps) >= 2  # 2.6 s stopped, 1 s timeout
-    assert all(late == [2] for _, late in steps), steps
-    assert all(2.0 <= t <= 6.0 for t, _ in steps)
+    assert status['lockstep_timeouts'] == len(steps)
+    # The stop's: from target_0's entry (t = 2 s) on, pursuer_2's alone (2.6 s, 1 s timeout).
+    stopped = [(t, late) for t, late in steps if t >= 2.0]
+    assert len(stopped) >= 2 and all(late == [2] and t <= 6.0 for t, late in stopped), steps
+    # Before it, only the first step may time out (2 of 26 runs, all late there), when its
+    # planning from scratch takes longer than this test's 1 s on a loaded machine.
+    assert all(t == 0.0 for t, _ in steps if t < 2.0), steps
     line = next(ln for ln in text.splitlines() if 'the run is degraded' in ln)
     assert f'{len(steps)} lockstep timeouts' in line and 'pursuer_2' in line
     assert f'{steps[0][0]:.2f}' in line
