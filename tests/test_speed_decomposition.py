@@ -8,6 +8,8 @@ every attribute) and the same free space, compared by repr and WKB so that even 
 a zero counts.
 """
 
+import subprocess
+import sys
 from typing import Optional
 
 from hypothesis import given, HealthCheck, settings, strategies as st
@@ -32,6 +34,7 @@ from mp_planner.cspace import (
 from mp_planner.decomposition import (
     _merge_slivers,
     Cell,
+    CellLinks,
     decompose,
     Decomposition,
     grid_size,
@@ -200,7 +203,7 @@ def reference_decompose(free, regions=()) -> Decomposition:
         (xa, ya), (xb, yb) = cells[a].centroid, cells[b].centroid
         data['distance'] = float(np.hypot(xb - xa, yb - ya))
     region = shapely.union_all([f for f, _ in faces]) if faces else free
-    return Decomposition(cells, graph, region)
+    return Decomposition(cells, CellLinks.from_networkx(graph), region)
 
 
 def _find(active, edges, e, x, eps) -> int:
@@ -273,11 +276,21 @@ def signature(d: Decomposition) -> tuple:
     return cells, graph, d.free.geom_type, shapely.to_wkb(d.free)
 
 
+def graph_orders(nodes, adj, edges: int) -> tuple:
+    """Return a cell graph's cells with their attributes and each one's links, in order."""
+    return repr(list(nodes.items())), repr([(n, list(adj[n].items())) for n in nodes]), edges
+
+
 def assert_same(free, regions=()) -> Decomposition:
     """Assert the fast path equals the reference, cold and with ``free`` seen before."""
-    want = signature(reference_decompose(free, list(regions)))
+    reference = reference_decompose(free, list(regions))
+    want = signature(reference)
     fresh = shapely.from_wkb(shapely.to_wkb(free))  # an object the cache has not seen
     first = decompose(fresh, list(regions))
+    # What the planner reads (the plain links, networkx not imported) is networkx's graph.
+    g = reference.graph
+    assert graph_orders(first.links.nodes, first.links.adj, first.links.number_of_edges()) \
+        == graph_orders(g.nodes, g.adj, g.number_of_edges())
     assert signature(first) == want
     assert signature(decompose(fresh, tuple(regions))) == want  # the cached snapped free
     return first
@@ -407,3 +420,16 @@ def test_cache_keeps_the_last_free_spaces():
     # Entries evicted or not, every free space still decomposes as the reference does.
     for free in frees:
         assert signature(decompose(free)) == signature(reference_decompose(free))
+
+
+def test_a_run_in_process_imports_no_networkx():
+    """Only who asks a decomposition for its graph imports networkx (some 0.1 s)."""
+    code = ('import sys\n'
+            'from dataclasses import replace\n'
+            'from mp_bringup.runner import run_in_process\n'
+            'from mp_msgs_py.scenario import load_scenario\n'
+            "run = run_in_process(replace(load_scenario('paper'), duration=12.0))\n"
+            "print(len(run.detections) > 0, 'networkx' in sys.modules)")
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=120, check=True).stdout
+    assert out.split() == ['True', 'False']  # it planned (detected), without networkx

@@ -21,13 +21,20 @@ from dataclasses import dataclass
 import heapq
 import itertools
 import math
-from typing import Mapping, Sequence
+from typing import Mapping, Sequence, TYPE_CHECKING, Union
 
-import networkx as nx
 import numpy as np
 from shapely.geometry import LineString
 from shapely.geometry.base import BaseGeometry
 from shapely.prepared import prep
+
+if TYPE_CHECKING:
+    import networkx as nx
+
+    from mp_planner.decomposition import CellLinks
+
+Graph = Union['nx.Graph', 'CellLinks']
+"""A cell graph: a decomposition's links, or a networkx graph with the same attributes."""
 
 MAX_CREDITED_TRACKS = 8
 """Tracks beyond this many are not credited (the product graph has 2^m layers)."""
@@ -56,7 +63,7 @@ def _distance(a: Sequence[float], b: Sequence[float]) -> float:
     return math.hypot(a[0] - b[0], a[1] - b[1])
 
 
-def channel_reward(graph: nx.Graph, cells: Sequence[int], start_xy: Sequence[float],
+def channel_reward(graph: Graph, cells: Sequence[int], start_xy: Sequence[float],
                    gain: Mapping[int, float], observe: Mapping[int, frozenset],
                    weights: Weights) -> float:
     """Return the reward of a channel as the sum of its arcs' rewards (eq. 19, no shortcut).
@@ -81,11 +88,11 @@ class CellGraph:
     """A cell graph as :func:`best_channel` reads it: plain dicts, lists and arrays.
 
     Made once per graph by :func:`cell_graph` (the graph must not change afterwards): the
-    planner searches the same graph for every pursuer and replan, and reading networkx's
-    views each time costs more than the search on small graphs.
+    planner searches the same graph for every pursuer and replan, and reading the graph's
+    nested dicts (or networkx's views) each time costs more than the search on small graphs.
     """
 
-    def __init__(self, graph: nx.Graph):
+    def __init__(self, graph: Graph):
         self.centroid = {c: graph.nodes[c]['centroid'] for c in graph.nodes}
         xy = self.centroid
         # (neighbour, centroid distance) in the graph's order: the search's tie-break.
@@ -129,7 +136,7 @@ class _Component:
         self.relaxations: dict = {}
 
 
-def cell_graph(graph: nx.Graph) -> CellGraph:
+def cell_graph(graph: Graph) -> CellGraph:
     """Return ``graph`` prepared for :func:`best_channel` (to keep while it does not change)."""
     return CellGraph(graph)
 
@@ -242,7 +249,7 @@ def _bounds(cells: list, nbrs: Mapping[int, list], mask: Mapping[int, int],
                    None if start is None else at[start]).tolist()
 
 
-def best_channel(graph: nx.Graph, start: int, start_xy: Sequence[float],
+def best_channel(graph: Graph, start: int, start_xy: Sequence[float],
                  gain: Mapping[int, float], observe: Mapping[int, frozenset],
                  weights: Weights, prepared: CellGraph | None = None) -> Channel:
     """Return the simple path from ``start`` of maximum reward (see the module doc).
@@ -315,7 +322,7 @@ def best_channel(graph: nx.Graph, start: int, start_xy: Sequence[float],
     return best
 
 
-def channel_waypoints(graph: nx.Graph, cells: Sequence[int]) -> list[tuple[float, float]]:
+def channel_waypoints(graph: Graph, cells: Sequence[int]) -> list[tuple[float, float]]:
     """Return the waypoints of a channel: each shared edge's midpoint, then the last centroid.
 
     Consecutive waypoints lie on the boundary of one convex cell (or at its centroid), so

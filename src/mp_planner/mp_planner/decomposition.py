@@ -18,9 +18,8 @@ between the two centroids.
 from bisect import bisect_left, bisect_right
 from dataclasses import dataclass, field
 import threading
-from typing import Optional, Sequence
+from typing import Iterable, Optional, Sequence, TYPE_CHECKING
 
-import networkx as nx
 import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
@@ -28,6 +27,9 @@ from shapely.geometry.base import BaseGeometry
 from shapely.ops import polygonize
 
 from mp_planner.cspace import polygons
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 
 @dataclass
@@ -40,14 +42,96 @@ class Cell:
     centroid: tuple[float, float]
 
 
+class CellLinks:
+    """The cell graph as plain dicts: what the planner reads, without networkx.
+
+    ``nodes[c]`` are cell c's attributes (``centroid``, ``label``), ``adj[c][n]`` the link's
+    (``segment``, ``length``, ``midpoint``, ``distance``: one dict, shared by both ends) and
+    ``edges[a, b]`` the same. Built by the steps of networkx's ``add_edges_from`` and
+    ``add_nodes_from``, so its orders (of the cells, of each cell's neighbours: the channel
+    search's tie-breaks) are those of :attr:`Decomposition.graph`, which replays them into a
+    ``networkx.Graph`` when first asked for (networkx takes some 0.1 s to import).
+    """
+
+    def __init__(self) -> None:
+        self.nodes: dict[int, dict] = {}
+        self.adj: dict[int, dict[int, dict]] = {}
+        self.edges = _LinkView(self.adj)
+        self._steps: list[tuple[str, list]] = []
+        self._graph: Optional['nx.Graph'] = None
+
+    @classmethod
+    def from_networkx(cls, graph: 'nx.Graph') -> 'CellLinks':
+        """Return the links of a networkx graph (its orders, its attribute dicts)."""
+        links = cls()
+        links.nodes.update(graph.nodes.items())
+        links.adj.update((n, dict(nbrs)) for n, nbrs in graph.adj.items())
+        links._graph = graph
+        return links
+
+    def add_edges_from(self, edges: Iterable[tuple[int, int, dict]]) -> None:
+        """Add links ``(a, b, attributes)`` as networkx does (an added link updates)."""
+        edges = list(edges)
+        self._steps.append(('edges', edges))
+        for a, b, attributes in edges:
+            for n in (a, b):
+                if n not in self.nodes:
+                    self.adj[n] = {}
+                    self.nodes[n] = {}
+            data = self.adj[a].get(b, {})
+            data.update(attributes)
+            self.adj[a][b] = data
+            self.adj[b][a] = data
+
+    def add_nodes_from(self, nodes: Iterable[tuple[int, dict]]) -> None:
+        """Add cells ``(c, attributes)`` as networkx does (an added cell updates)."""
+        nodes = list(nodes)
+        self._steps.append(('nodes', nodes))
+        for n, attributes in nodes:
+            if n not in self.nodes:
+                self.adj[n] = {}
+                self.nodes[n] = {}
+            self.nodes[n].update(attributes)
+
+    def number_of_edges(self) -> int:
+        """Return the number of links."""
+        return sum(len(nbrs) + (n in nbrs) for n, nbrs in self.adj.items()) // 2
+
+    def to_networkx(self) -> 'nx.Graph':
+        """Return the links as a networkx Graph (the same one each time)."""
+        if self._graph is None:
+            import networkx as nx
+            graph = nx.Graph()
+            for kind, items in self._steps:
+                (graph.add_edges_from if kind == 'edges' else graph.add_nodes_from)(items)
+            self._graph = graph
+        return self._graph
+
+
+class _LinkView:
+    """``edges[a, b]``: the link's attributes, as networkx's edge view gives them."""
+
+    def __init__(self, adj: dict[int, dict[int, dict]]):
+        self._adj = adj
+
+    def __getitem__(self, pair: tuple[int, int]) -> dict:
+        a, b = pair
+        return self._adj[a][b]
+
+
 @dataclass
 class Decomposition:
     """Cells of the free space and the graph joining those that share a boundary piece."""
 
     cells: list[Cell]
-    graph: nx.Graph
+    links: CellLinks
     free: BaseGeometry
     _tree: Optional[shapely.STRtree] = field(default=None, repr=False)
+
+    @property
+    def graph(self) -> 'nx.Graph':
+        """The cell graph as a ``networkx.Graph`` (nodes: cells; edges: their links)."""
+        return self.links.to_networkx()
 
     def locate(self, x: float, y: float, tolerance: float = 1e-6) -> Optional[int]:
         """Return the cell containing (x, y) (or nearest within ``tolerance``), else None."""
@@ -350,7 +434,7 @@ def decompose(free: BaseGeometry, regions: Sequence[BaseGeometry] = ()) -> Decom
         nodes.append((cid, {'centroid': centroid, 'label': label}))
     swept = len(links)
     links += _across_edges(bounds, y_at)
-    graph = nx.Graph()
+    graph = CellLinks()
     if links:
         # Lengths (and the across-edge pieces' test) and the rewards' d(l, r) of every link
         # in one np.hypot over arrays, not one scalar call each (np.hypot, not math.hypot:

@@ -208,7 +208,7 @@ def _plan_detection(boundary: np.ndarray, free: BaseGeometry,
                 observe = {c.index: frozenset(tracks[j].track_id for j in c.label)
                            for c in d.cells}
                 return _Cells(d, heading_intervals(boundary, rule, cents, np.full(len(cents), r)),
-                              cell_graph(d.graph), observe, [c.index for c in d.cells])
+                              cell_graph(d.links), observe, [c.index for c in d.cells])
             key = _cells_key(r, tracks, panels_per_metre)
             per_radius[r] = key, cache.get(key, cells)
         key, entry = per_radius[r]
@@ -225,9 +225,9 @@ def _plan_detection(boundary: np.ndarray, free: BaseGeometry,
         gains = gains_from_intervals(rule, lo, hi, k, i, c_lo, c_hi, now=now, ranks=ranks)
         gain = dict(zip(entry.indices, gains.tolist()))
         observe = entry.observe
-        channel = best_channel(d.graph, start, tuple(centres[i]), gain, observe, weights,
+        channel = best_channel(d.links, start, tuple(centres[i]), gain, observe, weights,
                                entry.graph)
-        waypoints = smooth_waypoints(d.free, centres[i], channel_waypoints(d.graph,
+        waypoints = smooth_waypoints(d.free, centres[i], channel_waypoints(d.links,
                                                                            channel.cells))
         plans.append(DetectionPlan(i, channel, tuple(waypoints), d))
     return plans
