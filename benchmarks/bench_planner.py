@@ -221,7 +221,7 @@ def bench_decomposition(quick: bool) -> None:
         nus.append(nu)
         times.append(t)
         print(f'   nu = {nu:6d} vertices: {t * 1e3:8.1f} ms, {len(d.cells):6d} cells '
-              f'({len(d.cells) / nu:.2f} per vertex), {d.graph.number_of_edges()} links')
+              f'({len(d.cells) / nu:.2f} per vertex), {d.links.number_of_edges()} links')
     slope = np.polyfit(np.log(nus), np.log(times), 1)[0]
     print(f'   fitted growth exponent: time ~ nu^{slope:.2f} (target <= 1.3)')
     sc = load_scenario('paper')

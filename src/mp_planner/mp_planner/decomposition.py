@@ -18,7 +18,7 @@ between the two centroids.
 from bisect import bisect_left, bisect_right
 from dataclasses import dataclass, field
 import threading
-from typing import Iterable, Optional, Sequence, TYPE_CHECKING
+from typing import Iterable, Iterator, Optional, Sequence, TYPE_CHECKING
 
 import numpy as np
 import shapely
@@ -70,7 +70,10 @@ class CellLinks:
         return links
 
     def add_edges_from(self, edges: Iterable[tuple[int, int, dict]]) -> None:
-        """Add links ``(a, b, attributes)`` as networkx does (an added link updates)."""
+        """Add links ``(a, b, attributes)`` as networkx's ``add_edges_from`` adds such triples.
+
+        A link added again updates its attributes; a cell is added at its first link.
+        """
         edges = list(edges)
         self._steps.append(('edges', edges))
         for a, b, attributes in edges:
@@ -84,7 +87,10 @@ class CellLinks:
             self.adj[b][a] = data
 
     def add_nodes_from(self, nodes: Iterable[tuple[int, dict]]) -> None:
-        """Add cells ``(c, attributes)`` as networkx does (an added cell updates)."""
+        """Add cells ``(c, attributes)`` as networkx's ``add_nodes_from`` adds such pairs.
+
+        A cell added again (or first added by a link) updates its attributes.
+        """
         nodes = list(nodes)
         self._steps.append(('nodes', nodes))
         for n, attributes in nodes:
@@ -97,14 +103,27 @@ class CellLinks:
         """Return the number of links."""
         return sum(len(nbrs) + (n in nbrs) for n, nbrs in self.adj.items()) // 2
 
+    def edges_data(self) -> Iterator[tuple[int, int, dict]]:
+        """Yield each link once, ``(a, b, attributes)``, in networkx's ``edges()`` order."""
+        seen: set[int] = set()
+        for n, nbrs in self.adj.items():
+            for nbr, data in nbrs.items():
+                if nbr not in seen:
+                    yield n, nbr, data
+            seen.add(n)
+
     def to_networkx(self) -> 'nx.Graph':
-        """Return the links as a networkx Graph (the same one each time)."""
+        """Return the links as a networkx Graph (the same one each time).
+
+        It is made from the steps that built the links, once: a snapshot, with attribute
+        dicts of its own (a change to it is not seen in the links, nor the other way).
+        """
         if self._graph is None:
             import networkx as nx
             graph = nx.Graph()
             for kind, items in self._steps:
                 (graph.add_edges_from if kind == 'edges' else graph.add_nodes_from)(items)
-            self._graph = graph
+            self._graph, self._steps = graph, []
         return self._graph
 
 
@@ -434,7 +453,7 @@ def decompose(free: BaseGeometry, regions: Sequence[BaseGeometry] = ()) -> Decom
         nodes.append((cid, {'centroid': centroid, 'label': label}))
     swept = len(links)
     links += _across_edges(bounds, y_at)
-    graph = CellLinks()
+    cell_links = CellLinks()
     if links:
         # Lengths (and the across-edge pieces' test) and the rewards' d(l, r) of every link
         # in one np.hypot over arrays, not one scalar call each (np.hypot, not math.hypot:
@@ -452,13 +471,13 @@ def decompose(free: BaseGeometry, regions: Sequence[BaseGeometry] = ()) -> Decom
                                                      mids, dists)]
         # The sweep's links make the graph's first nodes (in the order they meet them), the
         # cells the rest, then the links across edges: the order it was always built in.
-        graph.add_edges_from(data[:swept])
-        graph.add_nodes_from(nodes)
-        graph.add_edges_from(link for link, ok in zip(data[swept:], keep) if ok)
+        cell_links.add_edges_from(data[:swept])
+        cell_links.add_nodes_from(nodes)
+        cell_links.add_edges_from(link for link, ok in zip(data[swept:], keep) if ok)
     else:
-        graph.add_nodes_from(nodes)
+        cell_links.add_nodes_from(nodes)
     region = shapely.union_all([f for f, _ in faces]) if faces else free
-    return Decomposition(cells, graph, region)
+    return Decomposition(cells, cell_links, region)
 
 
 def _across_edges(bounds: list, y_at) -> list:

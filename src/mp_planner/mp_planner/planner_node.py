@@ -121,8 +121,8 @@ class PlannerNode(Node):
             d = decision.cells
             markers.markers += cells_markers(
                 decision.t, [(list(c.polygon.exterior.coords), bool(c.label)) for c in d.cells],
-                [(d.graph.nodes[a]['centroid'], data['midpoint'], d.graph.nodes[b]['centroid'])
-                 for a, b, data in d.graph.edges(data=True)])
+                [(d.links.nodes[a]['centroid'], data['midpoint'], d.links.nodes[b]['centroid'])
+                 for a, b, data in d.links.edges_data()])
         return markers
 
 
