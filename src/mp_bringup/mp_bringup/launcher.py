@@ -34,7 +34,6 @@ nodes of every host are in the graph; a launcher without the sim follows it by `
 
 import argparse
 from dataclasses import dataclass, field
-from importlib.metadata import entry_points
 import json
 import os
 from pathlib import Path
@@ -257,6 +256,8 @@ def entry_point_module(package: str, executable: str) -> Optional[str]:
     Read from the installed distribution's entry points (setup.py: ``sim =
     mp_sim.sim_node:main``); None if this Python environment has no such script.
     """
+    # Here, not at the top: some 20 ms of every start, a run in process never needs it.
+    from importlib.metadata import entry_points
     for ep in entry_points(group='console_scripts', name=executable):
         if ep.dist is None or _distribution_key(ep.dist.name) == _distribution_key(package):
             return ep.module
