@@ -185,7 +185,10 @@ def test_a_killed_stage_is_restarted_and_the_run_still_catches(tmp_path, ros_dom
     status = json.loads((out / 'sim_status.json').read_text())
     # While it was down the sim stepped without the pursuits it held up, after t = 15 s.
     assert status['lockstep_timeouts'] >= 1
-    assert all(set(who) <= set(late) and t >= 15.0 for t, who in status['timed_out_steps'])
+    # Also the first step may time out (every pursuer late), when its planning from scratch
+    # takes longer than this test's 1 s timeout on a loaded machine (as in the test above).
+    assert all(set(who) <= set(late) and t >= 15.0 or t == 0.0
+               for t, who in status['timed_out_steps']), status['timed_out_steps']
     restarted_at = status['timed_out_steps'][-1][0]
     run = load_run(out / 'bag')
     # After the restart pursuer_3 is driven (by its pursuit, on the planner's plan), and
