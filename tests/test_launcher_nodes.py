@@ -47,6 +47,23 @@ def test_pursuit_names_every_pursuit_and_a_pursuit_only_itself():
     assert sorted(s.name for p in parts for s in p) == sorted(s.name for s in specs)
 
 
+@pytest.mark.parametrize('lockstep', [True, False])
+def test_the_stages_read_sim_time_only_when_they_run_free(lockstep):
+    # In lockstep they step on the sim's notices, at their stamps: off /clock there. The
+    # recorder stamps the bag in sim time either way; the sim is the clock.
+    sc = load_scenario('paper')
+    specs = {s.name: s for s in node_specs(sc, sc.source, Path('bag'), lockstep=lockstep)}
+    stages = ['tracker', 'planner', *(f'pursuit_{i}' for i in range(5))]
+    assert {name: specs[name].params['use_sim_time'] for name in stages} == dict.fromkeys(
+        stages, not lockstep)
+    assert specs['recorder'].params['use_sim_time'] is True
+    assert 'use_sim_time' not in specs['sim'].params
+    # A user's choice still wins.
+    mine = node_specs(sc, sc.source, None, lockstep=lockstep,
+                      params={'planner': {'use_sim_time': True}})
+    assert {s.name: s for s in mine}['planner'].params['use_sim_time'] is True
+
+
 @pytest.mark.parametrize('names, word', [(['pursuit_5'], "'pursuit_5'"), (['sims'], "'sims'"),
                                          ([], 'names no node')])
 def test_a_name_that_is_no_node_of_the_run_is_refused(names, word):

@@ -4,7 +4,7 @@ import math
 import time
 
 from conftest import spin_until
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import PointStamped, Twist
 from nav_msgs.msg import Odometry, Path
 import pytest
 from rclpy.executors import SingleThreadedExecutor
@@ -36,12 +36,16 @@ def one_on_one(tmp_path, pursuer_pose, entry, heading, speed):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('pose,entry,heading,speed', [
-    ((5.0, 5.0, 0.0), (0.0, 7.0), -0.2, 0.2),
-    ((2.0, 2.0, 3.0), (10.0, 3.0), 2.8, 0.25),
-    ((8.0, 8.0, -1.5), (4.0, 0.0), 1.4, 0.15),
+@pytest.mark.parametrize('pose,entry,heading,speed,sim_time', [
+    ((5.0, 5.0, 0.0), (0.0, 7.0), -0.2, 0.2, True),
+    ((2.0, 2.0, 3.0), (10.0, 3.0), 2.8, 0.25, True),
+    ((8.0, 8.0, -1.5), (4.0, 0.0), 1.4, 0.15, True),
+    # Off /clock (as the launcher runs it in lockstep): its answers go by the odometry's
+    # stamps, not its own clock's wall time.
+    ((5.0, 5.0, 0.0), (0.0, 7.0), -0.2, 0.2, False),
 ])
-def test_pursuit_captures_in_lockstep(ros_context, tmp_path, pose, entry, heading, speed):
+def test_pursuit_captures_in_lockstep(ros_context, tmp_path, pose, entry, heading, speed,
+                                      sim_time):
     sc = one_on_one(tmp_path, pose, entry, heading, speed)
     sim = SimNode(context=ros_context, parameter_overrides=[
         Parameter('scenario', value=sc), Parameter('real_time_factor', value=0.0),
@@ -49,8 +53,12 @@ def test_pursuit_captures_in_lockstep(ros_context, tmp_path, pose, entry, headin
         Parameter('marker_rate', value=0.0)])
     pursuit = PursuitNode(context=ros_context, namespace='pursuer_0', parameter_overrides=[
         Parameter('scenario', value=sc), Parameter('answer_odometry', value=True),
-        Parameter('use_sim_time', value=True)])
+        Parameter('use_sim_time', value=sim_time)])
     probe = Node('probe', context=ros_context)
+    planned = []  # the stamps of the interceptions it planned
+    probe.create_subscription(PointStamped, names.pursuer_topic(0, names.INTERCEPT_POINT),
+                              lambda m: planned.append(cv.time_from_msg(m.header.stamp)),
+                              qos.LATCHED_STATE)
     target = probe.create_publisher(Int32, names.pursuer_topic(0, names.TARGET),
                                     qos.LATCHED_STATE)
     tracks = probe.create_publisher(Odometry, names.TRACKS_CONFIRMED, qos.SENSOR_STREAM)
@@ -74,6 +82,7 @@ def test_pursuit_captures_in_lockstep(ros_context, tmp_path, pose, entry, headin
     assert captures[0].target_id == 0
     assert not sim.world.exited
     assert sim.lockstep_timeouts == 0
+    assert planned and max(planned) <= captures[0].stamp, 'an interception not at a step'
     for n in (sim, pursuit, probe):
         n.destroy_node()
 

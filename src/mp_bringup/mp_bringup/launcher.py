@@ -88,7 +88,9 @@ def node_specs(scenario: Scenario, scenario_path: str, bag: Optional[Path], lock
     """
     params = params or {}
     common = {'scenario': scenario_path}
-    timed = {**common, 'use_sim_time': True}
+    # In lockstep a stage acts on the step notices' stamps and reads no clock: off /clock,
+    # each of them is spared a message (and the sim a reader) every step.
+    timed = {**common, 'use_sim_time': not lockstep}
     specs = []
     if bag is not None:
         specs.append(NodeSpec('recorder', 'recorder', package='mp_bringup',

@@ -113,7 +113,9 @@ class PursuitNode(Node):
             return
         self._odom_wall = self._wall.now().nanoseconds * 1e-9
         if self._answer:
-            self._on_control()
+            # The answer to this odometry's step, at its stamp: in lockstep no clock is read
+            # (the launcher runs the stages off /clock there).
+            self._control(self.ports.odom_stamp)
 
     def _on_step(self, t: float) -> None:
         stamp = self.ports.odom_stamp
