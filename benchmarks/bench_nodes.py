@@ -133,31 +133,19 @@ class Run:
         self.log = text
 
 
-def rtf(tree: Path, folder: Path, tag: str, long: Path, short: Path, duration: float,
-        repeats: int) -> tuple[Optional[float], list[str]]:
-    """Return the real-time factor (long minus short run, median of ``repeats``)."""
-    walls, notes = [], []
-    for k in range(repeats):
-        a = Run(tree, long, folder / f'{tag}-long-{k}')
-        b = Run(tree, short, folder / f'{tag}-short-{k}')
-        if not (a.ok and b.ok):
-            # The folder goes with the benchmark: the failed run's log is kept apart.
-            kept = Path(tempfile.mkdtemp(prefix=f'bench-nodes-{tag}-failed-'))
-            for run in (a, b):
-                shutil.copy2(run.out.with_suffix('.log'), kept)
-            notes.append(f'{tag}: a run failed or was degraded (exit {a.code}, {b.code}); its '
-                         f'logs: {kept}')
-            continue
-        walls.append((a.wall, b.wall))
-        inner = in_run_rtf(a.log)
-        if inner is not None:
-            notes.append(f'{tag}: in the long run, from the first target entering to the end: '
-                         f'{inner:.2f}x')
-    if not walls:
-        return None, notes
-    diff = statistics.median(a - b for a, b in walls)
-    notes.append(f'{tag}: walls ' + ', '.join(f'{a:.1f} s - {b:.1f} s' for a, b in walls))
-    return (duration - 10.0) / diff if diff > 0 else None, notes
+def rtf_turn(tree: Path, folder: Path, tag: str, long: Path, short: Path,
+             k: int) -> tuple[Optional[tuple[float, float]], Optional[float], list[str]]:
+    """Return one turn of a tree: the walls of its long and short runs, its in-run figure."""
+    a = Run(tree, long, folder / f'{tag}-long-{k}')
+    b = Run(tree, short, folder / f'{tag}-short-{k}')
+    if not (a.ok and b.ok):
+        # The folder goes with the benchmark: the failed run's log is kept apart.
+        kept = Path(tempfile.mkdtemp(prefix=f'bench-nodes-{tag}-failed-'))
+        for run in (a, b):
+            shutil.copy2(run.out.with_suffix('.log'), kept)
+        return None, None, [f'{tag}: a run failed or was degraded (exit {a.code}, {b.code}); '
+                            f'its logs: {kept}']
+    return (a.wall, b.wall), in_run_rtf(a.log), []
 
 
 _SIM_LINE = re.compile(r'\[sim\s*\] \[INFO\] \[(?P<wall>[\d.]+)\] \[sim\]: '
@@ -185,13 +173,36 @@ def figure_rtf(base: Path, folder: Path, repeats: int, scale: bool, duration: fl
     name = 'scale' if scale else 'paper'
     long = scenario_file(folder, f'{name}_long', duration, scale)
     short = scenario_file(folder, f'{name}_short', 10.0, scale)
-    results = {}
-    for tag, tree in (('base', base), ('this', ROOT)):
-        results[tag] = rtf(tree, folder, f'{name}-{tag}', long, short, duration, repeats)
-    for _, notes in results.values():
-        for note in notes:
-            print('   ', note)
-    b, t = results['base'][0], results['this'][0]
+    # The trees take turns, in the order base, this, this, base, ...: both see the same
+    # machine, and a load that drifts through the run weighs on both alike.
+    walls: dict = {'base': [], 'this': []}
+    inner: dict = {'base': [], 'this': []}
+    notes: list[str] = []
+    for k in range(repeats):
+        trees = (('base', base), ('this', ROOT))
+        for tag, tree in (trees if k % 2 == 0 else trees[::-1]):
+            pair, figure, more = rtf_turn(tree, folder, f'{name}-{tag}', long, short, k)
+            notes += more
+            if pair is not None:
+                walls[tag].append(pair)
+            if figure is not None:
+                inner[tag].append(figure)
+    result = {}
+    for tag in ('base', 'this'):
+        if walls[tag]:
+            notes.append(f'{name}-{tag}: walls ' + ', '.join(
+                f'{a:.1f} s - {b:.1f} s' for a, b in walls[tag]))
+            diff = statistics.median(a - b for a, b in walls[tag])
+            result[tag] = (duration - 10.0) / diff if diff > 0 else None
+        else:
+            result[tag] = None
+        if inner[tag]:
+            notes.append(f'{name}-{tag}: in the long run, from the first target entering to '
+                         'the end: ' + ', '.join(f'{x:.2f}x' for x in inner[tag]) +
+                         f' (median {statistics.median(inner[tag]):.2f}x)')
+    for note in notes:
+        print('   ', note)
+    b, t = result['base'], result['this']
     label = ('20 pursuers x 50 targets' if scale else 'nine processes, default scenario')
     ratio = f'{t / b:.2f}' if b and t else '-'
     print(f'{label}, lockstep, real-time factor: base {_fmt(b)}, this {_fmt(t)}, '

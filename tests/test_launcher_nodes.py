@@ -5,6 +5,8 @@ line and exit 2 before anything is created; a launcher without the sim ends when
 followed on ``/clock``, has simulated the end and left the graph, and not before.
 """
 
+import io
+import os
 from pathlib import Path
 import stat
 import sys
@@ -62,6 +64,29 @@ def test_the_stages_read_sim_time_only_when_they_run_free(lockstep):
     mine = node_specs(sc, sc.source, None, lockstep=lockstep,
                       params={'planner': {'use_sim_time': True}})
     assert {s.name: s for s in mine}['planner'].params['use_sim_time'] is True
+
+
+@pytest.mark.parametrize('lockstep', [True, False])
+def test_in_lockstep_every_process_but_the_sim_runs_as_a_batch_process(lockstep, tmp_path):
+    sc = load_scenario('paper')
+    specs = node_specs(sc, sc.source, Path('bag'), lockstep=lockstep)
+    assert {s.name: s.batch for s in specs} == {s.name: lockstep and s.name != 'sim'
+                                                 for s in specs}
+    if not sys.platform.startswith('linux'):
+        return
+    # The process and a thread it makes later are batch (a spec's command stands in).
+    probe = ('import os, threading\n'
+             'seen = []\n'
+             't = threading.Thread(target=lambda: seen.append(os.sched_getscheduler(0)))\n'
+             't.start(); t.join()\n'
+             'print(os.sched_getscheduler(0) == os.SCHED_BATCH, seen[0] == os.SCHED_BATCH)')
+    spec = next(s for s in specs if s.name == 'planner')
+    out = io.StringIO()
+    process = launcher.Process(spec, dict(os.environ), tmp_path, out,
+                               command=[sys.executable, '-c', probe])
+    assert process.popen.wait(timeout=30) == 0
+    process.close()
+    assert out.getvalue().split()[-2:] == [str(lockstep)] * 2
 
 
 @pytest.mark.parametrize('names, word', [(['pursuit_5'], "'pursuit_5'"), (['sims'], "'sims'"),

@@ -73,6 +73,8 @@ class NodeSpec:
     params: dict = field(default_factory=dict)
     essential: bool = True
     """If it exits before the run is over, the run has failed."""
+    batch: bool = False
+    """Run it under Linux's ``SCHED_BATCH`` (:func:`set_batch`)."""
 
 
 def node_specs(scenario: Scenario, scenario_path: str, bag: Optional[Path], lockstep: bool,
@@ -84,7 +86,8 @@ def node_specs(scenario: Scenario, scenario_path: str, bag: Optional[Path], lock
     ``params`` are the user's parameters by node (``sim``, ``tracker``, ``planner``,
     ``pursuit`` for every pursuit node), checked by :func:`node_parameters`; every other
     value is the node's own default, except the lockstep wiring set here. ``status_file``:
-    where the sim writes how the run went (:func:`run` reads it).
+    where the sim writes how the run went (:func:`run` reads it). In lockstep every process
+    but the sim runs as a batch process (:func:`set_batch`).
     """
     params = params or {}
     common = {'scenario': scenario_path}
@@ -93,17 +96,17 @@ def node_specs(scenario: Scenario, scenario_path: str, bag: Optional[Path], lock
     timed = {**common, 'use_sim_time': not lockstep}
     specs = []
     if bag is not None:
-        specs.append(NodeSpec('recorder', 'recorder', package='mp_bringup',
+        specs.append(NodeSpec('recorder', 'recorder', package='mp_bringup', batch=lockstep,
                               params={'output': str(bag), 'use_sim_time': True}))
     n = 0 if sim_only else len(scenario.pursuers)
     if not sim_only:
-        specs.append(NodeSpec('tracker', 'tracker', package='mp_tracker', params={
+        specs.append(NodeSpec('tracker', 'tracker', package='mp_tracker', batch=lockstep, params={
             **timed, 'lockstep': lockstep, **params.get('tracker', {})}))
-        specs.append(NodeSpec('planner', 'planner', package='mp_planner', params={
+        specs.append(NodeSpec('planner', 'planner', package='mp_planner', batch=lockstep, params={
             **timed, 'lockstep': lockstep, **params.get('planner', {})}))
     for i in range(n):
         specs.append(NodeSpec(f'pursuit_{i}', 'pursuit', package='mp_pursuit',
-                              namespace=f'pursuer_{i}', params={
+                              namespace=f'pursuer_{i}', batch=lockstep, params={
                                   **timed, 'answer_odometry': lockstep,
                                   'wait_for_planner': lockstep, **params.get('pursuit', {})}))
     # The sim last: it holds its first step until the others (and the recorder) listen.
@@ -309,6 +312,23 @@ def command_line(spec: NodeSpec) -> list[str]:
     return cmd
 
 
+def set_batch(pid: int) -> bool:
+    """Put process ``pid`` under ``SCHED_BATCH`` (Linux; no privilege needed); return if done.
+
+    A batch process woken by a message does not preempt the one that sent it. In lockstep a
+    stage publishes a step's messages (the sim some twenty: odometries, poses, detections,
+    its notice) to processes that only wait for them, on a machine with fewer cores than
+    processes; woken at each, they would interrupt it at each, and the chain waits for its
+    last. The policy is kept across exec and by the threads made after it is set (DDS's
+    are made once the node starts). Elsewhere (not Linux) the process stays as it is.
+    """
+    try:
+        os.sched_setscheduler(pid, os.SCHED_BATCH, os.sched_param(0))
+    except (AttributeError, OSError):  # not Linux, or the process is gone already
+        return False
+    return True
+
+
 class Process:
     """A running node whose output is prefixed, shown and logged."""
 
@@ -329,6 +349,8 @@ class Process:
         self.popen = subprocess.Popen(
             self.command, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT, text=True, bufsize=1, start_new_session=True)
+        if spec.batch:
+            set_batch(self.popen.pid)  # at once: its threads come later, as the node starts
         self._reader = threading.Thread(target=self._pump, args=(out,), daemon=True)
         self._reader.start()
 
