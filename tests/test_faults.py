@@ -140,9 +140,10 @@ def test_a_pursuit_stopped_past_the_lockstep_timeout_makes_a_degraded_run(tmp_pa
     # The stop's: from target_0's entry (t = 2 s) on, pursuer_2's alone (2.6 s, 1 s timeout).
     stopped = [(t, late) for t, late in steps if t >= 2.0]
     assert len(stopped) >= 2 and all(late == [2] and t <= 6.0 for t, late in stopped), steps
-    # Before it, only the first step may time out (2 of 26 runs, all late there), when its
-    # planning from scratch takes longer than this test's 1 s on a loaded machine.
-    assert all(t == 0.0 for t, _ in steps if t < 2.0), steps
+    # Before it none: not the first step either, the stages' warm-up, which waits
+    # sim.start_timeout (its planning from scratch once took longer than this test's 1 s on
+    # a loaded machine, every pursuer late, in 2 of 26 runs).
+    assert all(t >= 2.0 for t, _ in steps), steps
     line = next(ln for ln in text.splitlines() if 'the run is degraded' in ln)
     assert f'{len(steps)} lockstep timeouts' in line and 'pursuer_2' in line
     assert f'{steps[0][0]:.2f}' in line
@@ -185,9 +186,8 @@ def test_a_killed_stage_is_restarted_and_the_run_still_catches(tmp_path, ros_dom
     status = json.loads((out / 'sim_status.json').read_text())
     # While it was down the sim stepped without the pursuits it held up, after t = 15 s.
     assert status['lockstep_timeouts'] >= 1
-    # Also the first step may time out (every pursuer late), when its planning from scratch
-    # takes longer than this test's 1 s timeout on a loaded machine (as in the test above).
-    assert all(set(who) <= set(late) and t >= 15.0 or t == 0.0
+    # (Not the first step: it waits sim.start_timeout, as in the test above.)
+    assert all(set(who) <= set(late) and t >= 15.0
                for t, who in status['timed_out_steps']), status['timed_out_steps']
     restarted_at = status['timed_out_steps'][-1][0]
     run = load_run(out / 'bag')

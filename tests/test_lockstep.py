@@ -161,6 +161,22 @@ def test_the_sim_renotices_only_until_the_chain_has_answered_once():
     assert master.ready(7.1) and master.timeouts == 1 and master.timed_out == [(0.05, [0, 1])]
 
 
+@pytest.mark.parametrize('first_timeout, first_ready', [(0.0, 5.0), (3.0, 5.0), (30.0, 30.0)])
+def test_the_first_step_waits_the_longer_of_its_timeouts_and_the_others_the_lockstep_one(
+        first_timeout, first_ready):
+    master = StepMaster(_Notices(), 'sim/step_done', timeout=5.0, first_timeout=first_timeout)
+    master.notify(0.0, now=0.0)
+    master.begin({0, 1}, now=0.0)  # the first step: the stages' warm-up
+    assert not master.ready(first_ready - 0.01) and master.timeouts == 0
+    assert master.ready(first_ready + 0.01) and master.timed_out == [(0.0, [0, 1])]
+    for k in (1, 2):  # the steps after it (timed out or not) wait timeout alone
+        start = 100.0 * k
+        master.notify(0.05 * k, now=start)
+        master.begin({0, 1}, now=start)
+        assert not master.ready(start + 4.99)
+        assert master.ready(start + 5.01) and master.timeouts == 1 + k
+
+
 @pytest.mark.parametrize('counts', [{}, {'pursuer_0/odom': 1}, {'a': 3, 'b/c': 12, 'd': 0},
                                     {f'pursuer_{i}/detections': i + 1 for i in range(20)}])
 def test_a_manifest_reads_back_what_was_written(counts):

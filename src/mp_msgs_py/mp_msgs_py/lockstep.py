@@ -237,12 +237,18 @@ class StepMaster:
     so a slow step is waited for, not renoticed (a repeat would only add notices to the
     bag). After ``timeout`` wall
     seconds the sim steps anyway: counted in ``timeouts`` (and the run is then degraded).
+    The first step begun waits ``first_timeout`` if that is longer: each stage's first step
+    is its warm-up (the planner's first replan from scratch, with empty caches), which on a
+    loaded machine can take longer than a timeout meant for the steps of a running chain.
     """
 
-    def __init__(self, node: Node, notice: str, timeout: float, renotice: float = 1.0):
+    def __init__(self, node: Node, notice: str, timeout: float, renotice: float = 1.0,
+                 first_timeout: float = 0.0):
         self.publisher = node.create_publisher(Header, notice, qos.LOCKSTEP)
         self.timeout = timeout
+        self.first_timeout = first_timeout
         self.renotice = renotice
+        self._begun = 0
         self.awaiting: set[int] = set()
         self.timeouts = 0
         self.late: list[int] = []
@@ -273,6 +279,7 @@ class StepMaster:
     def begin(self, answerers: set[int], now: float) -> None:
         """Wait for an answer from each of ``answerers`` to the step just notified."""
         self.awaiting, self._since = set(answerers), now
+        self._begun += 1
 
     def answered(self, index: int) -> bool:
         """Mark ``index``'s answer; return whether that was the last one awaited."""
@@ -287,7 +294,8 @@ class StepMaster:
         """Return whether the next step may be taken at wall time ``now``."""
         if not self.awaiting:
             return True
-        if now - self._since < self.timeout:
+        limit = self.timeout if self._begun > 1 else max(self.timeout, self.first_timeout)
+        if now - self._since < limit:
             if not self.discovered and now - self._noticed > self.renotice:
                 self._renotify(now)
             return False

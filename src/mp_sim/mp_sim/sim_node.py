@@ -68,7 +68,9 @@ class SimNodeConfig(StageConfig):
         'a bag misses nothing')
     start_timeout: float = param(
         120.0, 'Wall seconds to hold the first step for controllers, stages and subscribers '
-        '(it waits only as long as they take to appear)', unit='s', low=0.0, high=3600.0)
+        '(it waits only as long as they take to appear), and then at most to wait for the '
+        'answers to it (the stages warm up on it), if longer than lockstep_timeout',
+        unit='s', low=0.0, high=3600.0)
     marker_rate: float = param(5.0, 'Marker updates per simulated second (0 disables them)',
                                unit='Hz', low=0.0, high=100.0, read_only=False)
     exit_at_end: bool = param(True, 'Stop the node when the scenario duration has been '
@@ -109,7 +111,8 @@ class SimNode(Node):
                                                 qos.LATCHED_STATE)
         self._marker_pub = self.create_publisher(MarkerArray, names.SIM_MARKERS,
                                                  qos.SENSOR_STREAM)
-        self.master = StepMaster(self, names.SIM_STEP_DONE, self.cfg.lockstep_timeout)
+        self.master = StepMaster(self, names.SIM_STEP_DONE, self.cfg.lockstep_timeout,
+                                 first_timeout=self.cfg.start_timeout)
         self._done_pub = self.master.publisher
         # Only to see, before the start, that the later stages of the chain are matched.
         self._stage_probes = [self.create_subscription(Header, topic, lambda _: None,
