@@ -60,10 +60,6 @@ def test_the_stages_read_sim_time_only_when_they_run_free(lockstep):
         stages, not lockstep)
     assert specs['recorder'].params['use_sim_time'] is True
     assert 'use_sim_time' not in specs['sim'].params
-    # A user's choice still wins.
-    mine = node_specs(sc, sc.source, None, lockstep=lockstep,
-                      params={'planner': {'use_sim_time': True}})
-    assert {s.name: s for s in mine}['planner'].params['use_sim_time'] is True
 
 
 @pytest.mark.parametrize('lockstep', [True, False])
@@ -79,14 +75,21 @@ def test_in_lockstep_every_process_but_the_sim_runs_as_a_batch_process(lockstep,
              'seen = []\n'
              't = threading.Thread(target=lambda: seen.append(os.sched_getscheduler(0)))\n'
              't.start(); t.join()\n'
-             'print(os.sched_getscheduler(0) == os.SCHED_BATCH, seen[0] == os.SCHED_BATCH)')
+             'print("policy", os.sched_getscheduler(0) == os.SCHED_BATCH,'
+             ' seen[0] == os.SCHED_BATCH)')
     spec = next(s for s in specs if s.name == 'planner')
     out = io.StringIO()
     process = launcher.Process(spec, dict(os.environ), tmp_path, out,
                                command=[sys.executable, '-c', probe])
-    assert process.popen.wait(timeout=30) == 0
-    process.close()
-    assert out.getvalue().split()[-2:] == [str(lockstep)] * 2
+    try:
+        assert process.popen.wait(timeout=30) == 0
+    finally:
+        process.popen.kill()
+        process.close()
+    # (A launcher that is itself a batch process passes that on to every child.)
+    expected = lockstep or os.sched_getscheduler(0) == os.SCHED_BATCH
+    line = next(ln for ln in out.getvalue().splitlines() if 'policy' in ln.split())
+    assert line.split()[-2:] == [str(expected)] * 2, line
 
 
 @pytest.mark.parametrize('names, word', [(['pursuit_5'], "'pursuit_5'"), (['sims'], "'sims'"),

@@ -166,7 +166,7 @@ def test_the_first_step_waits_the_longer_of_its_timeouts_and_the_others_the_lock
         first_timeout, first_ready):
     master = StepMaster(_Notices(), 'sim/step_done', timeout=5.0, first_timeout=first_timeout)
     master.notify(0.0, now=0.0)
-    master.begin({0, 1}, now=0.0)  # the first step: the stages' warm-up
+    master.begin({0, 1}, now=0.0, warm_up=True)  # the run's first step: the stages' warm-up
     assert not master.ready(first_ready - 0.01) and master.timeouts == 0
     assert master.ready(first_ready + 0.01) and master.timed_out == [(0.0, [0, 1])]
     for k in (1, 2):  # the steps after it (timed out or not) wait timeout alone
@@ -175,6 +175,17 @@ def test_the_first_step_waits_the_longer_of_its_timeouts_and_the_others_the_lock
         master.begin({0, 1}, now=start)
         assert not master.ready(start + 4.99)
         assert master.ready(start + 5.01) and master.timeouts == 1 + k
+
+
+def test_a_first_step_waited_for_mid_run_is_no_warm_up():
+    # Lockstep switched on mid-run (the sim stepped free before): its first step waited for
+    # waits the lockstep timeout, not first_timeout.
+    master = StepMaster(_Notices(), 'sim/step_done', timeout=5.0, first_timeout=120.0)
+    for k in range(600):
+        master.notify(0.05 * k, now=float(k))
+    master.notify(30.0, now=1000.0)
+    master.begin({0, 1, 2}, now=1000.0)
+    assert not master.ready(1004.99) and master.ready(1005.01) and master.timeouts == 1
 
 
 @pytest.mark.parametrize('counts', [{}, {'pursuer_0/odom': 1}, {'a': 3, 'b/c': 12, 'd': 0},

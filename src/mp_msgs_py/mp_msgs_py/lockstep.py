@@ -237,9 +237,10 @@ class StepMaster:
     so a slow step is waited for, not renoticed (a repeat would only add notices to the
     bag). After ``timeout`` wall
     seconds the sim steps anyway: counted in ``timeouts`` (and the run is then degraded).
-    The first step begun waits ``first_timeout`` if that is longer: each stage's first step
-    is its warm-up (the planner's first replan from scratch, with empty caches), which on a
-    loaded machine can take longer than a timeout meant for the steps of a running chain.
+    The run's first step (:meth:`begin` with ``warm_up``) waits ``first_timeout`` if that is
+    longer: each stage's first step is its warm-up (the planner's first replan from scratch,
+    with empty caches), which on a loaded machine can take longer than a timeout meant for
+    the steps of a running chain.
     """
 
     def __init__(self, node: Node, notice: str, timeout: float, renotice: float = 1.0,
@@ -248,7 +249,7 @@ class StepMaster:
         self.timeout = timeout
         self.first_timeout = first_timeout
         self.renotice = renotice
-        self._begun = 0
+        self._warm_up = False
         self.awaiting: set[int] = set()
         self.timeouts = 0
         self.late: list[int] = []
@@ -276,10 +277,13 @@ class StepMaster:
         self._noticed = now
         self.publisher.publish(self._notice)
 
-    def begin(self, answerers: set[int], now: float) -> None:
-        """Wait for an answer from each of ``answerers`` to the step just notified."""
-        self.awaiting, self._since = set(answerers), now
-        self._begun += 1
+    def begin(self, answerers: set[int], now: float, warm_up: bool = False) -> None:
+        """Wait for an answer from each of ``answerers`` to the step just notified.
+
+        ``warm_up``: it is the run's first step (the state at t = 0), not merely the first
+        one waited for (lockstep switched on mid-run waits ``timeout`` as every step does).
+        """
+        self.awaiting, self._since, self._warm_up = set(answerers), now, warm_up
 
     def answered(self, index: int) -> bool:
         """Mark ``index``'s answer; return whether that was the last one awaited."""
@@ -294,7 +298,7 @@ class StepMaster:
         """Return whether the next step may be taken at wall time ``now``."""
         if not self.awaiting:
             return True
-        limit = self.timeout if self._begun > 1 else max(self.timeout, self.first_timeout)
+        limit = max(self.timeout, self.first_timeout) if self._warm_up else self.timeout
         if now - self._since < limit:
             if not self.discovered and now - self._noticed > self.renotice:
                 self._renotify(now)

@@ -113,8 +113,8 @@ class PursuitNode(Node):
             return
         self._odom_wall = self._wall.now().nanoseconds * 1e-9
         if self._answer:
-            # The answer to this odometry's step, at its stamp: in lockstep no clock is read
-            # (the launcher runs the stages off /clock there).
+            # The answer to this odometry's step, at its stamp, whatever the node's clock
+            # says (a node run by hand off /clock would give wall time).
             self._control(self.ports.odom_stamp)
 
     def _on_step(self, t: float) -> None:

@@ -319,7 +319,8 @@ class SimNode(Node):
         # stage reads, while the chain runs.
         self.master.notify(t, self._now(), Counter(topic for topic, _ in box))
         if self.cfg.lockstep:
-            self.master.begin(self._controllers(), self._now())
+            # The state at t = 0 (no step taken yet) is every stage's warm-up.
+            self.master.begin(self._controllers(), self._now(), warm_up=self.world.steps == 0)
         rate = self.cfg.marker_rate
         if rate > 0.0 and t >= self._next_marker - 1e-9:
             self._next_marker = t + 1.0 / rate
