@@ -194,3 +194,22 @@ def test_in_lockstep_a_notice_that_overtakes_its_odometry_waits_for_it(ros_conte
     assert pursuit.gate.waited == 1
     pursuit.destroy_node()
     probe.destroy_node()
+
+
+def test_answering_odometry_a_refused_first_odometry_gets_no_answer_and_the_next_one_does(
+        ros_context):
+    # Off /clock, as in lockstep: every answer goes by the odometry's stamp.
+    pursuit = PursuitNode(context=ros_context, namespace='pursuer_0', parameter_overrides=[
+        Parameter('scenario', value='paper_open'), Parameter('answer_odometry', value=True)])
+    probe, odom, plan, cmds, ex = plan_probe(ros_context, pursuit)
+    bad = cv.odometry_from_state(UnicycleState(2.5, 2.5, 0.0), 1.0, 'pursuer_0/base_link')
+    bad.pose.pose.position.x = math.nan
+    assert spin_until(ex, lambda: odom.get_subscription_count() > 0, timeout=10.0)
+    odom.publish(bad)
+    assert spin_until(ex, lambda: pursuit.ports.refused.count == 1, timeout=10.0)
+    assert cmds == []  # nothing to answer from
+    odom.publish(cv.odometry_from_state(UnicycleState(2.5, 2.5, 0.0), 1.05,
+                                        'pursuer_0/base_link'))
+    assert spin_until(ex, lambda: len(cmds) == 1, timeout=10.0)
+    pursuit.destroy_node()
+    probe.destroy_node()

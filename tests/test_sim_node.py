@@ -136,3 +136,37 @@ def test_bad_scenario_parameter_is_a_clear_error(ros_context, tmp_path):
     with pytest.raises(ScenarioError, match='no such file'):
         SimNode(context=ros_context,
                 parameter_overrides=[Parameter('scenario', value=str(tmp_path / 'x.yaml'))])
+
+
+def test_a_recording_sim_starts_once_a_reader_besides_it_takes_the_commands(ros_context):
+    # wait_for_subscribers: a bag that misses nothing. A reader on every topic of the sim,
+    # but on no cmd_vel yet: the first commands would go unrecorded, so no step.
+    sim = SimNode(context=ros_context, parameter_overrides=[
+        Parameter('scenario', value='paper_open'), Parameter('real_time_factor', value=0.0),
+        Parameter('wait_for_subscribers', value=True), Parameter('marker_rate', value=0.0)])
+    reader = Node('reader', context=ros_context)
+    for topic in sim._all_pubs:
+        reader.create_subscription(topic.msg_type, topic.topic_name, lambda _: None,
+                                   topic.qos_profile)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(sim)
+    ex.add_node(reader)
+    # No controller yet: nothing to record on the commands, so the sim steps.
+    assert spin_until(ex, lambda: sim.world.steps > 0, timeout=15.0)
+    sim.destroy_node()
+    sim = SimNode(context=ros_context, parameter_overrides=[
+        Parameter('scenario', value='paper_open'), Parameter('real_time_factor', value=0.0),
+        Parameter('wait_for_subscribers', value=True), Parameter('marker_rate', value=0.0)])
+    ex.add_node(sim)
+    controller = reader.create_publisher(Twist, names.pursuer_topic(0, names.CMD_VEL),
+                                         qos.COMMAND)
+    assert spin_until(ex, lambda: sim._cmd_subs[0].get_publisher_count() > 0, timeout=10.0)
+    # A controller on pursuer_0's commands, which only the sim reads: no step.
+    assert not spin_until(ex, lambda: sim.world.steps > 0, timeout=2.0)
+    # Now they are read, as the recorder reads them.
+    reader.create_subscription(Twist, sim._cmd_subs[0].topic_name, lambda _: None,
+                               qos.COMMAND)
+    assert spin_until(ex, lambda: sim.world.steps > 0, timeout=15.0)
+    controller.destroy()
+    sim.destroy_node()
+    reader.destroy_node()

@@ -112,10 +112,11 @@ class PursuitNode(Node):
         if topic != self.ports.odom_topic:
             return
         self._odom_wall = self._wall.now().nanoseconds * 1e-9
-        if self._answer:
+        stamp = self.ports.odom_stamp
+        if self._answer and stamp is not None:  # (None: refused, and none taken before)
             # The answer to this odometry's step, at its stamp, whatever the node's clock
             # says (a node run by hand off /clock would give wall time).
-            self._control(self.ports.odom_stamp)
+            self._control(stamp)
 
     def _on_step(self, t: float) -> None:
         stamp = self.ports.odom_stamp

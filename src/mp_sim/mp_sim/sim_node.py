@@ -64,8 +64,8 @@ class SimNodeConfig(StageConfig):
         'tracker/step_done and planner/step_done publishers) are there')
     wait_for_subscribers: bool = param(
         False, 'Hold the first step until every topic of the sim has a subscriber (a '
-        'recorder), and keep within a few steps of the recorder (recorder/progress), so that '
-        'a bag misses nothing')
+        'recorder) and every cmd_vel one besides the sim, and keep within a few steps of the '
+        'recorder (recorder/progress), so that a bag misses nothing')
     start_timeout: float = param(
         120.0, 'Wall seconds to hold the first step for controllers, stages and subscribers '
         '(it waits only as long as they take to appear), and then at most to wait for the '
@@ -209,7 +209,7 @@ class SimNode(Node):
             readers = expected + 1 + (self._progress_sub.get_publisher_count() > 0)
             graph = (tuple(p.get_subscription_count() for p in self._all_pubs),
                      tuple(p.get_publisher_count() for p in self._stage_probes),
-                     len(self._controllers()))
+                     len(self._controllers()), self._cmd_readers())
             if absent or self._done_pub.get_subscription_count() == 0:
                 missing.append(f'lockstep stages ({", ".join(absent) or names.SIM_STEP_DONE})')
             elif len(set(odom)) > 1:
@@ -226,6 +226,11 @@ class SimNode(Node):
                 missing.append(f'the graph to stay unchanged for {STAGE_SETTLE:g} s')
         if self.cfg.wait_for_subscribers:
             idle = [p.topic_name for p in self._all_pubs if p.get_subscription_count() == 0]
+            # The commands too, that controllers publish from the first step on: a reader
+            # (the recorder) besides the sim on each that has one, or the bag misses the
+            # first ones (a recorder subscribes to a topic once it has a publisher).
+            idle += [s.topic_name for s, n in zip(self._cmd_subs, self._cmd_readers())
+                     if n < 2 and s.get_publisher_count() > 0]
             if idle:
                 missing.append(f'subscribers on {len(idle)} topics (first: {idle[0]})')
         if missing and now - self._created < self.cfg.start_timeout:
@@ -296,6 +301,10 @@ class SimNode(Node):
     def _due(self, now: float) -> bool:
         target = (now - self._wall_start) * self.cfg.real_time_factor / self.world.dt
         return self.world.steps - self._steps_at_start < target
+
+    def _cmd_readers(self) -> tuple[int, ...]:
+        """Return how many subscriptions the graph has on each cmd_vel topic (the sim's too)."""
+        return tuple(self.count_subscribers(s.topic_name) for s in self._cmd_subs)
 
     def _controllers(self) -> set[int]:
         return {i for i, sub in enumerate(self._cmd_subs) if sub.get_publisher_count() > 0}
