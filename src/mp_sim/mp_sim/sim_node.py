@@ -200,6 +200,7 @@ class SimNode(Node):
         """Hold the first step until controllers and subscribers are there, or time is up."""
         missing = []
         expected = self.cfg.expected_controllers
+        cmd_readers = self._cmd_readers()  # (a graph query per topic: once a look)
         if len(self._controllers()) < expected:
             missing.append(f'{expected - len(self._controllers())} of {expected} controllers')
         if self.cfg.wait_for_stages:
@@ -209,7 +210,7 @@ class SimNode(Node):
             readers = expected + 1 + (self._progress_sub.get_publisher_count() > 0)
             graph = (tuple(p.get_subscription_count() for p in self._all_pubs),
                      tuple(p.get_publisher_count() for p in self._stage_probes),
-                     len(self._controllers()), self._cmd_readers())
+                     len(self._controllers()), cmd_readers)
             if absent or self._done_pub.get_subscription_count() == 0:
                 missing.append(f'lockstep stages ({", ".join(absent) or names.SIM_STEP_DONE})')
             elif len(set(odom)) > 1:
@@ -229,7 +230,7 @@ class SimNode(Node):
             # The commands too, that controllers publish from the first step on: a reader
             # (the recorder) besides the sim on each that has one, or the bag misses the
             # first ones (a recorder subscribes to a topic once it has a publisher).
-            idle += [s.topic_name for s, n in zip(self._cmd_subs, self._cmd_readers())
+            idle += [s.topic_name for s, n in zip(self._cmd_subs, cmd_readers)
                      if n < 2 and s.get_publisher_count() > 0]
             if idle:
                 missing.append(f'subscribers on {len(idle)} topics (first: {idle[0]})')
