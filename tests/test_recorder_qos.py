@@ -71,7 +71,7 @@ def test_contract_table_is_what_the_nodes_publish_with(ros_context, tmp_path):
         checked.add(topic)
     own = {t for _, t, _ in pubs if t not in RCLPY_OWN}
     # Every topic is in the table (one missing would be recorded as 'unknown', depth 0).
-    assert own <= checked, ("topics missing from mp_bringup/recorder_node.py's contract "
+    assert own <= checked, ("topics missing from mp_msgs_py/qos.py's contract "
                             f'table (_PER_PURSUER, _SYSTEM): {sorted(own - checked)}')
     assert {'/clock', '/markers/world', '/pursuer_0/cmd_vel', '/pursuer_0/odom',
             '/tracks/confirmed', '/sim/step_done', '/recorder/progress'} <= checked

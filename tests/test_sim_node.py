@@ -170,3 +170,35 @@ def test_a_recording_sim_starts_once_a_reader_besides_it_takes_the_commands(ros_
     controller.destroy()
     sim.destroy_node()
     reader.destroy_node()
+
+
+def test_a_recording_sim_starts_once_the_recorder_reads_every_topic_of_the_run(ros_context):
+    # What a stage publishes from the first step on (here tracker/step_done) would miss the
+    # bag while the recorder (the publisher of recorder/progress) has not subscribed to it.
+    from std_msgs.msg import Header, String
+    sim = SimNode(context=ros_context, parameter_overrides=[
+        Parameter('scenario', value='paper_open'), Parameter('real_time_factor', value=0.0),
+        Parameter('wait_for_subscribers', value=True), Parameter('marker_rate', value=0.0)])
+    recorder = Node('recorder', context=ros_context)
+    recorder.create_publisher(Header, names.RECORDER_PROGRESS, qos.LOCKSTEP)
+    for topic in [*sim._all_pubs, sim.master.publisher]:
+        recorder.create_subscription(topic.msg_type, topic.topic_name, lambda _: None,
+                                     topic.qos_profile)
+    stage = Node('tracker', context=ros_context)
+    stage.create_publisher(Header, names.TRACKER_STEP_DONE, qos.LOCKSTEP)
+    # Read by another node, and a topic outside the contract nobody reads: neither counts.
+    stage.create_subscription(Header, names.TRACKER_STEP_DONE, lambda _: None, qos.LOCKSTEP)
+    stage.create_publisher(String, 'chatter', 10)
+    ex = SingleThreadedExecutor(context=ros_context)
+    for node in (sim, recorder, stage):
+        ex.add_node(node)
+    assert spin_until(ex, lambda: sim.count_publishers(names.TRACKER_STEP_DONE) > 0 and
+                      sim.count_publishers(names.RECORDER_PROGRESS) > 0, timeout=10.0)
+    assert not spin_until(ex, lambda: sim.world.steps > 0, timeout=2.0)
+    assert sim._unrecorded(sim._now() + 1.0) == ['/tracker/step_done']  # a look now
+    recorder.create_subscription(Header, names.TRACKER_STEP_DONE, lambda _: None,
+                                 qos.LOCKSTEP)
+    assert spin_until(ex, lambda: sim.world.steps > 0, timeout=15.0)
+    sim.destroy_node()
+    recorder.destroy_node()
+    stage.destroy_node()

@@ -30,7 +30,6 @@ from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
-    qos_profile_parameter_events,
     QoSProfile,
     ReliabilityPolicy,
 )
@@ -41,6 +40,7 @@ from std_msgs.msg import Header
 
 from mp_bringup.bag import BagWriter, CHUNK_SECONDS, offered_qos
 from mp_msgs_py import names, qos
+from mp_msgs_py.qos import contract_profile
 from mp_msgs_py.nodes import float_range, run, when_stuck
 
 
@@ -48,44 +48,6 @@ def message_class(type_name: str) -> type:
     """Return the Python class of ``pkg/msg/Name``."""
     pkg, kind, name = type_name.split('/')
     return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
-
-
-_PER_PURSUER = {
-    names.CMD_VEL: qos.COMMAND, names.ODOM: qos.SENSOR_STREAM,
-    names.DETECTIONS: qos.SENSOR_STREAM, names.CAPTURES: qos.EVENTS,
-    names.COLLISIONS: qos.EVENTS, names.PLAN: qos.LATCHED_STATE,
-    names.MODE: qos.LATCHED_STATE, names.TARGET: qos.LATCHED_STATE,
-    names.INTERCEPT_POINT: qos.LATCHED_STATE, names.INTERCEPT_PATH: qos.LATCHED_STATE}
-_SYSTEM = {
-    names.TRACKS_PARTIAL: qos.SENSOR_STREAM, names.TRACKS_CONFIRMED: qos.SENSOR_STREAM,
-    names.TRACK_EVENTS: qos.SENSOR_STREAM, names.GROUND_TRUTH_TARGETS: qos.SENSOR_STREAM,
-    names.PURSUER_POSES: qos.SENSOR_STREAM,
-    names.TARGET_EXITS: qos.EVENTS, names.WORLD_MARKERS: qos.LATCHED_STATE,
-    names.SIM_MARKERS: qos.SENSOR_STREAM, names.TRACK_MARKERS: qos.SENSOR_STREAM,
-    names.PLAN_MARKERS: qos.SENSOR_STREAM, names.PLANNER_STATUS: qos.EVENTS,
-    names.SIM_STEP_DONE: qos.LOCKSTEP,
-    names.TRACKER_STEP_DONE: qos.LOCKSTEP, names.PLANNER_STEP_DONE: qos.LOCKSTEP,
-    names.RECORDER_PROGRESS: qos.LOCKSTEP}
-_ABSOLUTE = {names.CLOCK: qos.CLOCK, '/parameter_events': qos_profile_parameter_events}
-_PURSUER_TOPIC = re.compile(rf'(?:^|/){names.PURSUER_PREFIX}\d+/(?P<leaf>.+)$')
-
-
-def contract_profile(topic: str) -> Optional[QoSProfile]:
-    """Return the QoS the publishers of ``topic`` use by the contract, None if not known.
-
-    Topics are matched as run-relative names (a run may be pushed into a namespace):
-    ``<ns>/pursuer_<i>/odom``, ``<ns>/tracks/confirmed``; ``/clock`` and rclpy's own
-    ``/parameter_events`` are absolute.
-    """
-    if topic in _ABSOLUTE:
-        return _ABSOLUTE[topic]
-    m = _PURSUER_TOPIC.search(topic)
-    if m and m['leaf'] in _PER_PURSUER:
-        return _PER_PURSUER[m['leaf']]
-    for name, profile in _SYSTEM.items():
-        if topic == f'/{name}' or topic.endswith(f'/{name}'):
-            return profile
-    return None
 
 
 def offered_profile(info: TopicEndpointInfo, contract: Optional[QoSProfile]) -> Qos:

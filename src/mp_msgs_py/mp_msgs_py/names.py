@@ -7,6 +7,8 @@ Frames follow REP 103/105: one fixed ``map`` frame, x east, y north, metres and 
 
 CLOCK = '/clock'
 """Simulation time (rosgraph_msgs/Clock); absolute, as rclpy's time source expects."""
+PARAMETER_EVENTS = '/parameter_events'
+"""rclpy's own parameter changes (rcl_interfaces/ParameterEvent), of every node; absolute."""
 
 # Per pursuer, under the pursuer's namespace (``pursuer_<i>/...``).
 CMD_VEL = 'cmd_vel'

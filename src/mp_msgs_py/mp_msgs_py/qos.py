@@ -5,7 +5,18 @@ subscribers (``ros2 topic echo``, recorders), and lockstep runs must lose no mes
 reproducible.
 """
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+import re
+from typing import Optional
+
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    qos_profile_parameter_events,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+
+from mp_msgs_py import names
 
 SENSOR_STREAM = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
@@ -55,3 +66,42 @@ LOCKSTEP = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 """``*/step_done``: every step's notice must arrive, in order; none replayed to a late joiner."""
+
+# Which profile each topic of the contract is published with: what a recorder takes the
+# depths from (DDS discovery does not carry them) and what names a run's topics.
+_PER_PURSUER = {
+    names.CMD_VEL: COMMAND, names.ODOM: SENSOR_STREAM,
+    names.DETECTIONS: SENSOR_STREAM, names.CAPTURES: EVENTS,
+    names.COLLISIONS: EVENTS, names.PLAN: LATCHED_STATE,
+    names.MODE: LATCHED_STATE, names.TARGET: LATCHED_STATE,
+    names.INTERCEPT_POINT: LATCHED_STATE, names.INTERCEPT_PATH: LATCHED_STATE}
+_SYSTEM = {
+    names.TRACKS_PARTIAL: SENSOR_STREAM, names.TRACKS_CONFIRMED: SENSOR_STREAM,
+    names.TRACK_EVENTS: SENSOR_STREAM, names.GROUND_TRUTH_TARGETS: SENSOR_STREAM,
+    names.PURSUER_POSES: SENSOR_STREAM,
+    names.TARGET_EXITS: EVENTS, names.WORLD_MARKERS: LATCHED_STATE,
+    names.SIM_MARKERS: SENSOR_STREAM, names.TRACK_MARKERS: SENSOR_STREAM,
+    names.PLAN_MARKERS: SENSOR_STREAM, names.PLANNER_STATUS: EVENTS,
+    names.SIM_STEP_DONE: LOCKSTEP,
+    names.TRACKER_STEP_DONE: LOCKSTEP, names.PLANNER_STEP_DONE: LOCKSTEP,
+    names.RECORDER_PROGRESS: LOCKSTEP}
+_ABSOLUTE = {names.CLOCK: CLOCK, names.PARAMETER_EVENTS: qos_profile_parameter_events}
+_PURSUER_TOPIC = re.compile(rf'(?:^|/){names.PURSUER_PREFIX}\d+/(?P<leaf>.+)$')
+
+
+def contract_profile(topic: str) -> Optional[QoSProfile]:
+    """Return the QoS the publishers of ``topic`` use by the contract, None if not known.
+
+    Topics are matched as run-relative names (a run may be pushed into a namespace):
+    ``<ns>/pursuer_<i>/odom``, ``<ns>/tracks/confirmed``; ``/clock`` and rclpy's own
+    ``/parameter_events`` are absolute.
+    """
+    if topic in _ABSOLUTE:
+        return _ABSOLUTE[topic]
+    m = _PURSUER_TOPIC.search(topic)
+    if m and m['leaf'] in _PER_PURSUER:
+        return _PER_PURSUER[m['leaf']]
+    for name, profile in _SYSTEM.items():
+        if topic == f'/{name}' or topic.endswith(f'/{name}'):
+            return profile
+    return None

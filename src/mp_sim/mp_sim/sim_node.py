@@ -13,6 +13,7 @@ the recorder's progress.
 from collections import Counter
 from dataclasses import dataclass
 import json
+import math
 import os
 from pathlib import Path
 import sys
@@ -38,6 +39,8 @@ from mp_sim.stage import SimConfig
 
 STAGE_SETTLE = 2.0
 """Wall seconds the graph must stay complete and unchanged before the first step."""
+RECORDER_LOOK = 0.1
+"""Wall seconds between looks, before the first step, at which topics the recorder reads."""
 FLOW_STEPS = 20
 """Steps the sim may run ahead of the recorder (writers keep the last 100 messages)."""
 FLOW_TIMEOUT = 5.0
@@ -64,8 +67,9 @@ class SimNodeConfig(StageConfig):
         'tracker/step_done and planner/step_done publishers) are there')
     wait_for_subscribers: bool = param(
         False, 'Hold the first step until every topic of the sim has a subscriber (a '
-        'recorder) and every cmd_vel one besides the sim, and keep within a few steps of the '
-        'recorder (recorder/progress), so that a bag misses nothing')
+        'recorder), every cmd_vel one besides the sim, and the recorder (the publisher of '
+        'recorder/progress) reads every topic of the run that has a publisher; then keep '
+        'within a few steps of the recorder, so that a bag misses nothing')
     start_timeout: float = param(
         120.0, 'Wall seconds to hold the first step for controllers, stages and subscribers '
         '(it waits only as long as they take to appear), and then at most to wait for the '
@@ -121,6 +125,8 @@ class SimNode(Node):
         self._stages_seen = 0.0  # since when the graph has been complete and unchanged
         self._graph_seen: tuple = ()
         self._recorded_steps = -1  # the last step the recorder wrote
+        self._recorder_looked = -math.inf
+        self._recorder_missing: list[str] = []
         self._flow_since: Optional[float] = None
         self.flow_timeouts = 0
         self._progress_sub = self.create_subscription(
@@ -234,6 +240,11 @@ class SimNode(Node):
                      if n < 2 and s.get_publisher_count() > 0]
             if idle:
                 missing.append(f'subscribers on {len(idle)} topics (first: {idle[0]})')
+            else:
+                unread = self._unrecorded(now)
+                if unread:
+                    missing.append(f'the recorder on {len(unread)} topics of the run (first: '
+                                   f'{unread[0]})')
         if missing and now - self._created < self.cfg.start_timeout:
             return False
         if missing:
@@ -302,6 +313,37 @@ class SimNode(Node):
     def _due(self, now: float) -> bool:
         target = (now - self._wall_start) * self.cfg.real_time_factor / self.world.dt
         return self.world.steps - self._steps_at_start < target
+
+    def _unrecorded(self, now: float) -> list[str]:
+        """Return the run's topics with a publisher that the recorder does not read yet.
+
+        The recorder is the node publishing ``recorder/progress`` (none: nothing to wait
+        for); the run's topics, those of the contract in the sim's namespace (not rclpy's
+        ``/parameter_events``). What the
+        stages publish from the first step on (``tracker/step_done``, ``tracks/events``,
+        plans) would otherwise miss the bag while the recorder has not subscribed to it
+        yet: it subscribes to a topic once it has seen its publisher. A graph query per
+        topic: looked at every RECORDER_LOOK s at most.
+        """
+        if now - self._recorder_looked < RECORDER_LOOK:
+            return self._recorder_missing
+        self._recorder_looked = now
+        recorders = {(i.node_name, i.node_namespace) for i in
+                     self.get_publishers_info_by_topic(self._progress_sub.topic_name)}
+        missing = []
+        if recorders:
+            prefix = self.get_namespace().rstrip('/') + '/'
+            for topic, _ in self.get_topic_names_and_types():
+                if not topic.startswith(prefix) or qos.contract_profile(topic) is None or \
+                        topic in (self._progress_sub.topic_name, names.PARAMETER_EVENTS) or \
+                        self.count_publishers(topic) == 0:
+                    continue
+                readers = {(i.node_name, i.node_namespace) for i in
+                           self.get_subscriptions_info_by_topic(topic)}
+                if not readers & recorders:
+                    missing.append(topic)
+        self._recorder_missing = missing
+        return missing
 
     def _cmd_readers(self) -> tuple[int, ...]:
         """Return how many subscriptions the graph has on each cmd_vel topic (the sim's too)."""
