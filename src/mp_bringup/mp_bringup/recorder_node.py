@@ -40,8 +40,8 @@ from std_msgs.msg import Header
 
 from mp_bringup.bag import BagWriter, CHUNK_SECONDS, offered_qos
 from mp_msgs_py import names, qos
-from mp_msgs_py.qos import contract_profile
 from mp_msgs_py.nodes import float_range, run, when_stuck
+from mp_msgs_py.qos import contract_profile
 
 
 def message_class(type_name: str) -> type:
