@@ -236,3 +236,45 @@ def test_the_end_is_taken_after_the_grace_if_the_sim_stays(monkeypatch):
     assert remote.finished(10.0, True)
     assert 'simulated the end (t = 10.00 s)' in lines[-1]
 
+
+
+def test_stop_all_signals_every_process_before_it_waits_and_escalates(tmp_path):
+    # Three stand-in nodes that take 0.5 s to shut down on SIGINT, one of which ignores
+    # SIGINT (SIGTERM ends it): every SIGINT arrives before the first process has ended.
+    node = ('import pathlib, signal, sys, time\n'
+            'out = pathlib.Path(sys.argv[1])\n'
+            'def on(sig, _):\n'
+            '    name = signal.Signals(sig).name\n'
+            '    out.write_text(out.read_text() + f"{name} {time.time()}\\n")\n'
+            '    if sig == signal.SIGINT and sys.argv[2] == "ignore":\n'
+            '        return\n'
+            '    time.sleep(0.5)\n'
+            '    out.write_text(out.read_text() + f"exit {time.time()}\\n")\n'
+            '    sys.exit(0)\n'
+            'signal.signal(signal.SIGINT, on)\n'
+            'signal.signal(signal.SIGTERM, on)\n'
+            'out.write_text("")\n'
+            'print("ready", flush=True)\n'
+            'while True:\n'
+            '    time.sleep(0.01)\n')
+    spec = paper_specs()[0]
+    out = io.StringIO()
+    files = [tmp_path / f'node_{k}.txt' for k in range(3)]
+    procs = [launcher.Process(spec, dict(os.environ), tmp_path, out, command=[
+        sys.executable, '-c', node, str(f), 'ignore' if k == 2 else 'obey'])
+        for k, f in enumerate(files)]
+    try:
+        deadline = time.monotonic() + 30.0
+        while out.getvalue().count('ready') < 3 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert out.getvalue().count('ready') == 3
+        launcher.stop_all(procs, deadline=2.0)
+        assert [p.popen.returncode for p in procs] == [0, 0, 0]
+    finally:
+        for p in procs:
+            p.popen.kill()
+            p.close()
+    logs = [dict(line.split() for line in f.read_text().splitlines()) for f in files]
+    assert [sorted(log) for log in logs] == [['SIGINT', 'exit']] * 2 + [
+        ['SIGINT', 'SIGTERM', 'exit']]
+    assert max(float(log['SIGINT']) for log in logs) < min(float(log['exit']) for log in logs)

@@ -34,3 +34,32 @@ def test_each_topic_is_read_by_its_absolute_name():
 def test_a_read_pursuer_topic_with_a_malformed_index_is_an_error():
     with pytest.raises(ValueError):
         run_from_messages([('/pursuer_x/odom', 0, ODOM)])
+
+
+def test_a_bag_is_read_as_its_messages_are_though_only_the_topics_held_are_decoded(tmp_path):
+    from rclpy.serialization import serialize_message
+
+    from mp_bringup.bag import BagWriter, messages
+    from mp_bringup.run_data import load_run
+    items = [('/clock', cv.clock_msg(1.5)), ('/pursuer_1/odom', ODOM),
+             ('/pursuer_1/plan', PLAN), ('/ground_truth/targets', TRUTH),
+             ('/pursuer_2/detections', DET), ('/clock', cv.clock_msg(2.0))]
+    types = {'/clock': 'rosgraph_msgs/msg/Clock', '/pursuer_1/odom': 'nav_msgs/msg/Odometry',
+             '/pursuer_1/plan': 'nav_msgs/msg/Path',
+             '/ground_truth/targets': 'nav_msgs/msg/Odometry',
+             '/pursuer_2/detections': 'geometry_msgs/msg/PoseWithCovarianceStamped'}
+    writer = BagWriter(tmp_path / 'bag')
+    for topic, msgtype in types.items():
+        writer.add_topic(topic, msgtype)
+    for k, (topic, msg) in enumerate(items):
+        writer.write(topic, k, serialize_message(msg))
+    writer.close()
+    every = list(messages(tmp_path / 'bag'))
+    assert [t for t, _, _ in every] == [t for t, _ in items]
+    assert [t for t, _, _ in messages(tmp_path / 'bag', select=lambda t: 'pursuer' in t)] == \
+        ['/pursuer_1/odom', '/pursuer_1/plan', '/pursuer_2/detections']
+    run, want = load_run(tmp_path / 'bag'), run_from_messages(every)
+    assert run.pursuers[1].tolist() == want.pursuers[1].tolist()
+    assert run.targets[4].tolist() == want.targets[4].tolist()
+    assert run.detections.tolist() == want.detections.tolist()
+    assert run.end_time == want.end_time == 2.0

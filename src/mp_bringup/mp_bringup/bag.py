@@ -18,7 +18,7 @@ from pathlib import Path
 import shutil
 import tempfile
 import time
-from typing import Iterator, Optional, Sequence
+from typing import Callable, Iterator, Optional, Sequence
 
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import (
@@ -201,10 +201,17 @@ def summarize(path: Path) -> tuple[list[TopicSummary], float, float]:
         return topics, reader.start_time * 1e-9, reader.end_time * 1e-9
 
 
-def messages(path: Path, topics: Optional[list[str]] = None) -> Iterator[tuple[str, int, object]]:
-    """Yield ``(topic, stamp_ns, message)`` of a bag in time order, decoded by rosbags."""
+def messages(path: Path, topics: Optional[list[str]] = None,
+             select: Optional[Callable[[str], bool]] = None
+             ) -> Iterator[tuple[str, int, object]]:
+    """Yield ``(topic, stamp_ns, message)`` of a bag in time order, decoded by rosbags.
+
+    Only the topics in ``topics`` and those ``select`` takes (each: all if None); the others
+    are not decoded.
+    """
     with AnyReader([Path(path)]) as reader:
-        conns = [c for c in reader.connections if topics is None or c.topic in topics]
+        conns = [c for c in reader.connections if (topics is None or c.topic in topics)
+                 and (select is None or select(c.topic))]
         for conn, stamp, raw in reader.messages(connections=conns):
             yield conn.topic, stamp, reader.deserialize(raw, conn.msgtype)
 

@@ -33,6 +33,7 @@ nodes of every host are in the graph; a launcher without the sim follows it by `
 """
 
 import argparse
+import contextlib
 from dataclasses import dataclass, field
 import json
 import os
@@ -365,23 +366,39 @@ class Process:
 
     def stop(self, deadline: float = 5.0) -> Optional[int]:
         """Stop the process (SIGINT, then SIGTERM, then SIGKILL); return its exit code."""
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-            if self.popen.poll() is not None:
-                break
-            try:
-                self.popen.send_signal(sig)
-                self.popen.wait(timeout=deadline)
-            except subprocess.TimeoutExpired:
-                continue
-            except ProcessLookupError:
-                break
-        self.close()
+        stop_all([self], deadline)
         return self.popen.returncode
 
     def close(self) -> None:
         """Wait for the output to drain and close the log."""
         self._reader.join(timeout=2.0)
         self._log.close()
+
+
+def stop_all(procs: Sequence[Process], deadline: float = 5.0) -> None:
+    """Stop processes together: SIGINT to all, then SIGTERM, then SIGKILL to those left.
+
+    Each signal gets ``deadline`` seconds for every process it went to. A node's shutdown
+    (its DDS participant leaving) takes some 0.2 s, which one after the other added up to
+    1.4 s at the end of every run of nine processes.
+    """
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+        alive = [p for p in procs if p.popen.poll() is None]
+        if not alive:
+            break
+        for p in alive:
+            try:
+                p.popen.send_signal(sig)
+            except ProcessLookupError:
+                pass
+        end = time.monotonic() + deadline
+        for p in alive:
+            try:
+                p.popen.wait(timeout=max(0.0, end - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+    for p in procs:
+        p.close()
 
 
 OUTPUT_ROOT = Path('output')
@@ -608,10 +625,10 @@ def run(specs: list[NodeSpec], output: Path, out: IO[str] = sys.stdout,
     finally:
         if watch is not None:
             watch.close()
-        # Stop in reverse start order: the recorder (first started) closes its bag last.
-        for p in reversed(procs):
-            # The recorder takes what has already arrived before it closes the bag.
-            p.stop(deadline=20.0 if p.spec.name == 'recorder' else 5.0)
+        # Every node but the recorder at once, then the recorder, which takes what has
+        # already arrived before it closes the bag.
+        stop_all([p for p in procs if p.spec.name != 'recorder'], deadline=5.0)
+        stop_all([p for p in procs if p.spec.name == 'recorder'], deadline=20.0)
         signal.signal(signal.SIGINT, previous)
         signal.signal(signal.SIGTERM, previous_term)
         for p in procs:
@@ -789,13 +806,21 @@ def main(argv: Optional[list[str]] = None) -> int:
         print('marco_polo: run completed (exit 0)')
         return 0
     print(f'marco_polo: {scenario.name}: {", ".join(s.name for s in specs)} -> {output}{part}')
-    status = run(specs, output, time_limit=args.time_limit, end=scenario.duration,
-                 respawn=respawn, respawn_delay=args.respawn_delay,
-                 respawn_limit=args.respawn_limit)
-    if status in (0, DEGRADED) and any(s.name == 'recorder' for s in specs):
-        from mp_bringup.report import write_report
-        report = write_report(scenario, bag, output, args.animation)
-        print(report.text)
+    recording = any(s.name == 'recorder' for s in specs)
+    from mp_bringup.report_ahead import ReportAhead
+    # Forked before the nodes start (no thread of ours yet): it imports the plotting and
+    # the bag reader while they run, then writes the report from the bag.
+    with ReportAhead(bag=True) if recording else contextlib.nullcontext() as reporter:
+        status = run(specs, output, time_limit=args.time_limit, end=scenario.duration,
+                     respawn=respawn, respawn_delay=args.respawn_delay,
+                     respawn_limit=args.respawn_limit)
+        if status in (0, DEGRADED) and recording:
+            try:
+                report = reporter.write(scenario, bag, output, args.animation)
+            except KeyboardInterrupt:  # the worker is killed as the block ends
+                print('marco_polo: interrupted (exit 130)')
+                return 130
+            print(report.text)
     outcome = {0: 'run completed', DEGRADED: 'run degraded',
                130: 'run interrupted'}.get(status, 'run failed')
     print(f'marco_polo: {outcome} (exit {status})')

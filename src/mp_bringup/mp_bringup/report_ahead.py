@@ -29,16 +29,22 @@ if TYPE_CHECKING:
     from mp_msgs_py.scenario import Scenario
 
 
-def _write_report(scenario: Scenario, run: RunData, output: Path, animation: bool) -> Report:
+def _write_report(scenario: Scenario, run: RunData | Path, output: Path,
+                  animation: bool) -> Report:
     from mp_bringup.report import write_report
     return write_report(scenario, run, output, animation)
 
 
-def _answer(jobs: BinaryIO) -> Optional[tuple]:
-    """Import the plotting, write the one report sent on ``jobs``; None: none was sent."""
+def _answer(jobs: BinaryIO, bag: bool = False) -> Optional[tuple]:
+    """Import the plotting (and the bag reader), write the one report sent on ``jobs``.
+
+    Returns None when none was sent.
+    """
     try:
         from mp_bringup.report import prepare_plotting
         prepare_plotting()
+        if bag:
+            import mp_bringup.bag  # noqa: F401  (rosbags: some 0.1 s)
     except BaseException as exc:  # the launcher's own import of it will say why
         return ('unavailable', repr(exc))
     try:
@@ -52,9 +58,9 @@ def _answer(jobs: BinaryIO) -> Optional[tuple]:
         return ('error', exc)
 
 
-def _serve(jobs: BinaryIO, answers: BinaryIO) -> None:
+def _serve(jobs: BinaryIO, answers: BinaryIO, bag: bool = False) -> None:
     """Be the worker: answer the job (a report, an error, or why it cannot)."""
-    answer = _answer(jobs)
+    answer = _answer(jobs, bag)
     if answer is None:
         return
     try:
@@ -70,10 +76,11 @@ class ReportAhead:
     """Write a run's report in a worker process that imported the plotting while the run went.
 
     Make it before the run and call :meth:`write` once the run is done, or :meth:`close` to
-    give up; as a context manager it closes itself.
+    give up; as a context manager it closes itself. ``bag``: the run will be a bag to read
+    (the launcher's run of node processes), whose reader the worker imports too.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, bag: bool = False) -> None:
         self._pid: Optional[int] = None
         self._answered = False
         self._jobs: Optional[BinaryIO] = None
@@ -99,7 +106,7 @@ class ReportAhead:
                 os.close(job_w)
                 os.close(ans_r)
                 with os.fdopen(job_r, 'rb') as jobs, os.fdopen(ans_w, 'wb') as answers:
-                    _serve(jobs, answers)
+                    _serve(jobs, answers, bag)
                 code = 0
             finally:
                 try:
@@ -123,9 +130,9 @@ class ReportAhead:
         """The worker's process id (None: there is none, or no more)."""
         return self._pid
 
-    def write(self, scenario: Scenario, run: RunData, output: Path,
+    def write(self, scenario: Scenario, run: RunData | Path, output: Path,
               animation: bool = True) -> Report:
-        """Write the report of ``run`` (see :func:`mp_bringup.report.write_report`)."""
+        """Write the report of ``run`` or of its bag (:func:`mp_bringup.report.write_report`)."""
         answer = None
         if self._pid is not None:
             try:

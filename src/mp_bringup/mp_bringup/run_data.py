@@ -72,7 +72,9 @@ def load_run(bag: Path) -> RunData:
     # Imported here: rosbags takes some 60 ms to import, and a run in process (the runner,
     # the benchmark's workers) reads no bag.
     from mp_bringup.bag import messages
-    return run_from_messages(messages(Path(bag)))
+    # Only the topics it holds: the others (commands, notices, markers) are half a run's
+    # messages and most of its decoding.
+    return run_from_messages(messages(Path(bag), select=lambda topic: _kind(topic)[0] != ''))
 
 
 def run_from_messages(items: Iterable[tuple[str, int, object]]) -> RunData:
