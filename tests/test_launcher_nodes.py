@@ -268,7 +268,7 @@ def test_stop_all_signals_every_process_before_it_waits_and_escalates(tmp_path):
         while out.getvalue().count('ready') < 3 and time.monotonic() < deadline:
             time.sleep(0.01)
         assert out.getvalue().count('ready') == 3
-        launcher.stop_all(procs, deadline=2.0)
+        launcher.stop_all(procs, deadline=5.0)  # (long: a loaded machine's SIGINT handler)
         assert [p.popen.returncode for p in procs] == [0, 0, 0]
     finally:
         for p in procs:

@@ -88,6 +88,16 @@ def test_contract_profile_matches_run_relative_names(topic, expected):
     assert contract_profile(topic) is expected
 
 
+@pytest.mark.parametrize('name, expected', [
+    ('pursuer_3/odom', qos.SENSOR_STREAM), ('pursuer_12/cmd_vel', qos.COMMAND),
+    ('tracks/events', qos.SENSOR_STREAM), ('recorder/progress', qos.LOCKSTEP),
+    ('run_1/tracks/events', None), ('run_1/pursuer_0/odom', None), ('/clock', None),
+    ('clock', None), ('pursuer_0/odom/x', None), ('pursuer_x/odom', None), ('chatter', None)])
+def test_run_profile_names_only_a_topic_of_the_run_itself(name, expected):
+    # What a recording sim waits for the recorder on: its own run's topics, not another's.
+    assert qos.run_profile(name) is expected
+
+
 def discovered(reliability, durability, lifespan_ns=None) -> TopicEndpointInfo:
     """Return a publisher as discovery reports it: no history, depth 0."""
     profile = QoSProfile(history=HistoryPolicy.UNKNOWN, depth=0, reliability=reliability,

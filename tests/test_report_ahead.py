@@ -161,3 +161,36 @@ def test_the_summary_and_the_benchmark_need_no_matplotlib():
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          timeout=60, check=True).stdout
     assert out.strip() == '[]'
+
+
+@pytest.mark.skipif(not sys.platform.startswith('linux'), reason='a worker only on Linux')
+def test_the_worker_dies_with_its_launcher_killed_outright(tmp_path):
+    # A launcher killed (SIGKILL: no handler, no close) while its worker writes: nothing of
+    # it may write into the run's output afterwards.
+    late = tmp_path / 'late.txt'
+    code = ('import os, pathlib, signal, sys, threading, time\n'
+            'from mp_bringup import report_ahead\n'
+            'def slow(scenario, run, output, animation):\n'
+            '    time.sleep(1.5)\n'
+            '    pathlib.Path(output).write_text(str(os.getpid()))\n'
+            'report_ahead._write_report = slow\n'
+            'reporter = report_ahead.ReportAhead()\n'
+            'print(reporter.pid, flush=True)\n'
+            'threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGKILL)).start()\n'
+            'reporter.write(None, None, sys.argv[1], False)\n')
+    proc = subprocess.run([sys.executable, '-c', code, str(late)], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr
+    worker = int(proc.stdout.split()[0])
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline:
+        try:
+            os.kill(worker, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        os.kill(worker, signal.SIGKILL)
+        pytest.fail(f'the worker {worker} outlived its launcher')
+    time.sleep(1.5)  # when it would have written
+    assert not late.exists()

@@ -36,7 +36,8 @@ def test_a_read_pursuer_topic_with_a_malformed_index_is_an_error():
         run_from_messages([('/pursuer_x/odom', 0, ODOM)])
 
 
-def test_a_bag_is_read_as_its_messages_are_though_only_the_topics_held_are_decoded(tmp_path):
+def test_a_bag_is_read_as_its_messages_are_though_only_the_topics_held_are_decoded(tmp_path,
+                                                                                   monkeypatch):
     from rclpy.serialization import serialize_message
 
     from mp_bringup.bag import BagWriter, messages
@@ -58,8 +59,18 @@ def test_a_bag_is_read_as_its_messages_are_though_only_the_topics_held_are_decod
     assert [t for t, _, _ in every] == [t for t, _ in items]
     assert [t for t, _, _ in messages(tmp_path / 'bag', select=lambda t: 'pursuer' in t)] == \
         ['/pursuer_1/odom', '/pursuer_1/plan', '/pursuer_2/detections']
+    assert list(messages(tmp_path / 'bag', select=lambda t: False)) == []
+    # The plan is not decoded at all; the run's data is what reading every message gives.
+    from rosbags.highlevel import AnyReader
+    decoded = []
+    deserialize = AnyReader.deserialize
+    monkeypatch.setattr(AnyReader, 'deserialize', lambda self, raw, msgtype: (
+        decoded.append(msgtype), deserialize(self, raw, msgtype))[1])
     run, want = load_run(tmp_path / 'bag'), run_from_messages(every)
+    assert 'nav_msgs/msg/Path' not in decoded and len(decoded) == len(items) - 1
     assert run.pursuers[1].tolist() == want.pursuers[1].tolist()
     assert run.targets[4].tolist() == want.targets[4].tolist()
     assert run.detections.tolist() == want.detections.tolist()
+    assert (run.captures, run.exits, run.collisions, run.confirmed, run.modes) == (
+        want.captures, want.exits, want.collisions, want.confirmed, want.modes)
     assert run.end_time == want.end_time == 2.0

@@ -212,6 +212,8 @@ def messages(path: Path, topics: Optional[list[str]] = None,
     with AnyReader([Path(path)]) as reader:
         conns = [c for c in reader.connections if (topics is None or c.topic in topics)
                  and (select is None or select(c.topic))]
+        if not conns:
+            return  # (rosbags reads no connections given as all of them)
         for conn, stamp, raw in reader.messages(connections=conns):
             yield conn.topic, stamp, reader.deserialize(raw, conn.msgtype)
 

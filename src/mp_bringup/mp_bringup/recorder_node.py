@@ -81,7 +81,8 @@ class RecorderNode(Node):
         self.declare_parameter('exclude', '', ParameterDescriptor(
             description='Regular expression of topics not to record (empty: record all); '
             'a sim that waits for its recorder (wait_for_subscribers) holds its first step for '
-            'an excluded topic of the run until its start_timeout',
+            'a topic of the run not recorded (excluded, or of a type the bag cannot store) '
+            'until its start_timeout',
             read_only=True))
         self.declare_parameter('discovery_period', 0.2, ParameterDescriptor(
             description='Wall seconds between looks for new topics',

@@ -3,10 +3,12 @@
 The report's figure needs matplotlib, whose import and first text (0.3-0.5 s) are a sixth
 of a whole in-process default run. :class:`ReportAhead` forks a worker before the run that
 does them (:func:`mp_bringup.report.prepare_plotting`) while the run goes on in this
-process, then hands it the run (a pickle over a pipe) to write: the same
+process (or in the node processes the launcher started), then hands it the run, or the
+path of the run's bag (a pickle over a pipe), to write: the same
 :func:`mp_bringup.report.write_report`, the same files. The worker ends with ``os._exit``
 once its answer is sent, so that no one waits for an interpreter's teardown, and is killed
-if the launcher stops waiting for it (Ctrl-C) or gives the run up. Where no worker can be
+if the launcher stops waiting for it (Ctrl-C), gives the run up or dies (a parent-death
+signal). Where no worker can be
 had (not Linux: fork without exec is unsafe on macOS; a worker that died, could not import
 or whose answer does not come back) the report is written in this process, as it was; an
 error of the report itself (an output folder that cannot be written) is raised here as it
@@ -15,6 +17,7 @@ would have been, with the worker's traceback as a note.
 
 from __future__ import annotations
 
+import ctypes
 import os
 from pathlib import Path
 import pickle
@@ -22,6 +25,9 @@ import signal
 import sys
 import traceback
 from typing import BinaryIO, Optional, TYPE_CHECKING
+
+_PR_SET_PDEATHSIG = 1
+"""prctl(2): the signal a process gets when its parent dies (Linux)."""
 
 if TYPE_CHECKING:
     from mp_bringup.report import Report
@@ -58,6 +64,20 @@ def _answer(jobs: BinaryIO, bag: bool = False) -> Optional[tuple]:
         return ('error', exc)
 
 
+def _die_with(parent: int) -> None:
+    """End this worker (SIGKILL) when ``parent``, the launcher, dies, even by SIGKILL.
+
+    Nothing may write into a run's output once its launcher has gone.
+    """
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    except (OSError, AttributeError):
+        pass  # (only Linux forks a worker)
+    if os.getppid() != parent:  # it died before the death signal was set
+        os._exit(1)
+
+
 def _serve(jobs: BinaryIO, answers: BinaryIO, bag: bool = False) -> None:
     """Be the worker: answer the job (a report, an error, or why it cannot)."""
     answer = _answer(jobs, bag)
@@ -92,6 +112,7 @@ class ReportAhead:
         # What is buffered now would be written twice, by both processes.
         sys.stdout.flush()
         sys.stderr.flush()
+        parent = os.getpid()
         try:
             pid = os.fork()
         except OSError:
@@ -103,6 +124,7 @@ class ReportAhead:
             try:
                 # Ctrl-C reaches the whole process group: the launcher handles it.
                 signal.signal(signal.SIGINT, signal.SIG_IGN)
+                _die_with(parent)
                 os.close(job_w)
                 os.close(ans_r)
                 with os.fdopen(job_r, 'rb') as jobs, os.fdopen(ans_w, 'wb') as answers:

@@ -87,6 +87,7 @@ _SYSTEM = {
     names.RECORDER_PROGRESS: LOCKSTEP}
 _ABSOLUTE = {names.CLOCK: CLOCK, names.PARAMETER_EVENTS: qos_profile_parameter_events}
 _PURSUER_TOPIC = re.compile(rf'(?:^|/){names.PURSUER_PREFIX}\d+/(?P<leaf>.+)$')
+_PURSUER_LEAF = re.compile(rf'{names.PURSUER_PREFIX}\d+/(?P<leaf>[^/]+)')
 
 
 def contract_profile(topic: str) -> Optional[QoSProfile]:
@@ -105,3 +106,15 @@ def contract_profile(topic: str) -> Optional[QoSProfile]:
         if topic == f'/{name}' or topic.endswith(f'/{name}'):
             return profile
     return None
+
+
+def run_profile(name: str) -> Optional[QoSProfile]:
+    """Return the contract's QoS of a run-relative topic name, None if it is none of the run's.
+
+    ``name`` relative to the run's namespace, exactly: ``pursuer_3/odom``, ``tracks/events``
+    (not ``run_1/tracks/events``, another run's; nor ``/clock``, absolute).
+    """
+    m = _PURSUER_LEAF.fullmatch(name)
+    if m:
+        return _PER_PURSUER.get(m['leaf'])
+    return _SYSTEM.get(name)

@@ -318,12 +318,14 @@ class SimNode(Node):
         """Return the run's topics with a publisher that the recorder does not read yet.
 
         The recorder is the node publishing ``recorder/progress`` (none: nothing to wait
-        for); the run's topics, those of the contract in the sim's namespace (not rclpy's
-        ``/parameter_events``). What the
+        for); the run's topics, those of the contract in the sim's namespace
+        (:func:`mp_msgs_py.qos.run_profile`: not another run's below it). What the
         stages publish from the first step on (``tracker/step_done``, ``tracks/events``,
         plans) would otherwise miss the bag while the recorder has not subscribed to it
-        yet: it subscribes to a topic once it has seen its publisher. A graph query per
-        topic: looked at every RECORDER_LOOK s at most.
+        yet: it subscribes to a topic once it has seen its publisher. (The reader as this
+        node's graph shows it: the stage's writer matches it a moment later, which the
+        graph's STAGE_SETTLE covers in lockstep.) A graph query per topic: looked at every
+        RECORDER_LOOK s at most.
         """
         if now - self._recorder_looked < RECORDER_LOOK:
             return self._recorder_missing
@@ -334,8 +336,9 @@ class SimNode(Node):
         if recorders:
             prefix = self.get_namespace().rstrip('/') + '/'
             for topic, _ in self.get_topic_names_and_types():
-                if not topic.startswith(prefix) or qos.contract_profile(topic) is None or \
-                        topic in (self._progress_sub.topic_name, names.PARAMETER_EVENTS) or \
+                if not topic.startswith(prefix) or \
+                        qos.run_profile(topic[len(prefix):]) is None or \
+                        topic == self._progress_sub.topic_name or \
                         self.count_publishers(topic) == 0:
                     continue
                 readers = {(i.node_name, i.node_namespace) for i in
