@@ -364,11 +364,6 @@ class Process:
             out.write(f'[{self.spec.name:<{width}}] {line}\n')
             out.flush()
 
-    def stop(self, deadline: float = 5.0) -> Optional[int]:
-        """Stop the process (SIGINT, then SIGTERM, then SIGKILL); return its exit code."""
-        stop_all([self], deadline)
-        return self.popen.returncode
-
     def close(self) -> None:
         """Wait for the output to drain and close the log."""
         self._reader.join(timeout=2.0)

@@ -206,7 +206,9 @@ class SimNode(Node):
         """Hold the first step until controllers and subscribers are there, or time is up."""
         missing = []
         expected = self.cfg.expected_controllers
-        cmd_readers = self._cmd_readers()  # (a graph query per topic: once a look)
+        # (A graph query per topic: once a look, and only for a wait that reads it.)
+        waits = self.cfg.wait_for_stages or self.cfg.wait_for_subscribers
+        cmd_readers = self._cmd_readers() if waits else ()
         if len(self._controllers()) < expected:
             missing.append(f'{expected - len(self._controllers())} of {expected} controllers')
         if self.cfg.wait_for_stages:
