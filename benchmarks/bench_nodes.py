@@ -20,7 +20,11 @@ commit this work started from), each on its own ``PYTHONPATH`` and ROS domain.
   then the 1 Hz replan). The legs are printed too:
   tracker (held to its ``update_rate`` grid), planner (replans at ``replan_rate`` or on an
   event), pursuit (its control timer), so what the cadences add is told apart from what
-  the transport adds.
+  the transport adds; and, before them, ``sim``: from the arrival of the step's ``/clock``
+  (the first of its state the sim publishes) to that of the detection, ``to tracks``, from
+  that ``/clock`` to the tracker's update, and ``from step``, the whole chain from that
+  ``/clock`` to the ``cmd_vel``: these do not depend on where among the step's messages the
+  sim puts the detections.
 - ``memory``: the RSS of every node (psutil), sampled every few wall seconds over a
   ``--memory-duration`` lockstep run of the default map with targets arriving all the run
   long (``--memory-arrivals`` per second, the soak's rate) (this tree only): first sample after
@@ -220,17 +224,18 @@ class Probe:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
         from std_msgs.msg import Int32MultiArray
 
-        from mp_msgs_py import names
+        from mp_msgs_py import names, qos
         from mp_msgs_py.conversions import time_from_msg
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         node = Node('latency_probe', context=self.context)
         q = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.seen: list[tuple[float, str, object]] = []
-        """``(monotonic arrival, kind, value)``: detection, plan (their sim stamps), track (the
-        event counts), cmd (-1)."""
+        """``(monotonic arrival, kind, value)``: detection, plan, clock (their sim stamps),
+        track (the event counts), cmd (-1)."""
 
         def stamp(kind, sim_time=lambda m: -1.0):
             def on(msg):
@@ -238,6 +243,10 @@ class Probe:
             return on
         def header(msg) -> float:
             return time_from_msg(msg.header.stamp)
+        # The step's clock: when its state (the detections among it) started going out. Made
+        # first: a wait with it and a detection ready handles them in this order.
+        node.create_subscription(Clock, names.CLOCK, stamp(
+            'clock', lambda m: time_from_msg(m.clock)), qos.CLOCK)
         for i in range(pursuers):
             node.create_subscription(PoseWithCovarianceStamped,
                                      names.pursuer_topic(i, names.DETECTIONS),
@@ -249,6 +258,7 @@ class Probe:
                                  stamp('track', lambda m: tuple(m.data)), q)
         node.create_subscription(DiagnosticArray, names.PLANNER_STATUS, stamp('plan', header),
                                  q)
+
         self._node = node
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(node)
@@ -276,16 +286,20 @@ def chain_latencies(seen: list[tuple[float, str, object]], caused: bool
     track appeared or gained an event: what the planner replans on at once); otherwise all.
     """
     by_kind: dict[str, list[tuple[float, object]]] = {'detection': [], 'track': [],
-                                                      'plan': [], 'cmd': []}
+                                                      'plan': [], 'cmd': [], 'clock': []}
     for w, kind, value in sorted(seen, key=lambda row: row[0]):
         by_kind[kind].append((w, value))
+    clock_at = {}  # sim time -> the first arrival of its /clock
+    for w, value in by_kind['clock']:
+        clock_at.setdefault(value, w)
     times = {kind: [w for w, _ in rows] for kind, rows in by_kind.items()}
 
     def first_after(kind: str, w0: float) -> Optional[int]:
         k = bisect.bisect_right(times[kind], w0)
         return k if k < len(times[kind]) else None
-    legs: dict[str, list[float]] = {'tracker': [], 'planner': [], 'pursuit': [], 'total': []}
-    for w, _ in by_kind['detection']:
+    legs: dict[str, list[float]] = {'sim': [], 'tracker': [], 'planner': [], 'pursuit': [],
+                                    'total': [], 'to tracks': [], 'from step': []}
+    for w, t_det in by_kind['detection']:
         k = first_after('track', w)
         tracks = by_kind['track']
         if k is None or (caused and k > 0 and tracks[k][1] == tracks[k - 1][1]):
@@ -300,6 +314,10 @@ def chain_latencies(seen: list[tuple[float, str, object]], caused: bool
         legs['planner'].append(w_plan - w_track)
         legs['pursuit'].append(w_cmd - w_plan)
         legs['total'].append(w_cmd - w)
+        if t_det in clock_at:
+            legs['sim'].append(w - clock_at[t_det])
+            legs['to tracks'].append(w_track - clock_at[t_det])
+            legs['from step'].append(w_cmd - clock_at[t_det])
     return legs
 
 
@@ -331,14 +349,14 @@ def figure_latency(base: Path, folder: Path, duration: float) -> None:
         print(f'detection -> reacting cmd_vel, free-running at 1x, {duration:g} s of the '
               f'default scenario, {which} (ms: median / p99; n):')
         legs_of = {tag: chain_latencies(seen, caused) for tag, (_, seen) in rows.items()}
-        for leg in ('tracker', 'planner', 'pursuit', 'total'):
+        for leg in ('sim', 'tracker', 'planner', 'pursuit', 'total', 'to tracks', 'from step'):
             cells = []
             for tag in ('base', 'this'):
                 v = legs_of[tag][leg]
                 cells.append(f'{tag} {1e3 * statistics.median(v):.1f} / '
                              f'{1e3 * _pct(v, 0.99):.1f} (n {len(v)})' if v else
                              f'{tag} - (exit {rows[tag][0]})')
-            print(f'  {leg:8s} ' + ';  '.join(cells))
+            print(f'  {leg:9s} ' + ';  '.join(cells))
 
 
 def figure_memory(folder: Path, duration: float, period: float, arrivals: float) -> None:

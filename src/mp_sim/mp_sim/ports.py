@@ -75,13 +75,15 @@ class SimPorts:
         self.last = out
         t, enc = out.t, self._encode
         box: Outbox = [(names.CLOCK, enc(cv.clock_msg, t))]
+        # The detections first after the clock: they start the chain to the commands
+        # (tracker, planner, pursuits), which running free reacts to them at once.
+        box += [(names.pursuer_topic(d.sensor, names.DETECTIONS), enc(cv.detection_to_msg, d))
+                for d in out.detections]
         odometry = cv.odometry_from_state
         box += [(topic, enc(odometry, s, t, frame))
                 for topic, s, frame in zip(self._odom_topics, out.pursuers, self._frames)]
         box.append((names.PURSUER_POSES, enc(cv.poses_to_msg, t, out.pursuers)))
         box += [(names.GROUND_TRUTH_TARGETS, enc(cv.target_to_msg, s)) for s in out.targets]
-        box += [(names.pursuer_topic(d.sensor, names.DETECTIONS), enc(cv.detection_to_msg, d))
-                for d in out.detections]
         box += [(names.TARGET_EXITS, enc(cv.target_to_msg, s)) for s in out.exits]
         box += [(names.pursuer_topic(c.pursuer, names.CAPTURES), enc(cv.capture_to_msg, c, s))
                 for c, s in out.captures]

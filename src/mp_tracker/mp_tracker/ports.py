@@ -14,6 +14,7 @@ sensor at its sampling instant; the others are dropped and counted (``refused``)
 before (a repeat) is refused.
 """
 
+from collections import Counter
 import math
 from typing import Any, Optional
 
@@ -44,6 +45,7 @@ class TrackerPorts:
         self.stage = TrackerStage(scenario, config)
         self._sensor_of = {names.pursuer_topic(i, names.DETECTIONS): i
                            for i in range(len(scenario.pursuers))}
+        self._topic_of = {i: topic for topic, i in self._sensor_of.items()}
         self._captures = {names.pursuer_topic(i, names.CAPTURES): i
                           for i in range(len(scenario.pursuers))}
         self.subscriptions = [*(Topic(t, PoseWithCovarianceStamped, qos.SENSOR_STREAM)
@@ -114,6 +116,13 @@ class TrackerPorts:
         """The latest stamp of the detections taken since the last step (None: none)."""
         dets = self._inputs.detections
         return max(d.stamp for d in dets) if dets else None
+
+    def pending_steps(self) -> dict[float, Counter]:
+        """Return the detections taken since the last step: stamp -> count by topic."""
+        out: dict[float, Counter] = {}
+        for d in self._inputs.detections:
+            out.setdefault(d.stamp, Counter())[self._topic_of[d.sensor]] += 1
+        return out
 
     def step(self, t: float) -> Outbox:
         """Update the tracks if due at ``t``; return the tracks and counts to publish."""

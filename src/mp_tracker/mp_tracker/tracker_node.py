@@ -4,16 +4,21 @@ The node is the tracker stage (:mod:`mp_tracker.stage`) bound to its topics
 (:mod:`mp_tracker.ports`: the track layout is described there), its parameters declared from
 :class:`~mp_tracker.stage.TrackerStageConfig`, and the lockstep gate: in lockstep it updates
 on the steps the sim finished (``sim/step_done``) and then says so (``tracker/step_done``).
-Free-running, it updates ``arrival_settle`` wall seconds after detections arrive (the rest
-of their sampling instant's burst arrives meanwhile), not at the next tick of its
-``update_rate`` timer, which then only serves the instants that brought no detection (half
-a period late, so that it never takes an instant whose detections are still on their way):
-a detection's track is out within milliseconds instead of up to a period later. The
-hypothesised rest of each line is drawn in ``markers/tracks`` (a band per hypothesis, a
-label ``track_<id>: l/k``).
+Free-running, it updates once the detections that arrived are all of their sampling
+instant's: as soon as the sim's step notices (``sim/step_done``, which the sim publishes
+after each step's state in either mode) of every step up to theirs list no more of them
+than were taken, or else
+``arrival_settle`` wall seconds after the first arrived (detections from a source that
+publishes no notice); not at the next tick of its ``update_rate`` timer, which then only
+serves the instants that brought no detection (half a period late, so that it never takes
+an instant whose detections are still on their way): a detection's track is out within
+milliseconds instead of up to a period later. The hypothesised rest of each line is drawn
+in ``markers/tracks`` (a band per hypothesis, a label ``track_<id>: l/k``).
 """
 
+from collections import Counter
 from dataclasses import dataclass
+import math
 import sys
 from typing import Optional
 
@@ -21,13 +26,13 @@ from geometry_msgs.msg import Point
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from std_msgs.msg import ColorRGBA
+from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from mp_msgs_py import conversions as cv, names, qos
 from mp_msgs_py.config import param, StageConfig
 from mp_msgs_py.hypothesis import hypothesis_band
-from mp_msgs_py.lockstep import counted_by, StepGate
+from mp_msgs_py.lockstep import counted_by, parse_manifest, StepGate
 from mp_msgs_py.nodes import run
 from mp_msgs_py.parameters import declare_config
 from mp_msgs_py.ports import connect
@@ -43,9 +48,13 @@ class TrackerNodeConfig(StageConfig):
 
     arrival_settle: float = param(
         0.002, 'Free-running: wall seconds after detections arrive to update on them (the '
-        "rest of their sampling instant's burst arrives meanwhile); 0: only on the "
-        'update_rate timer, up to a period later. Unused in lockstep', unit='s', low=0.0,
-        high=1.0)
+        "rest of their sampling instant's burst arrives meanwhile), at most: sooner once "
+        "the sim's step notice lists no more than were taken; 0: only on the update_rate "
+        'timer, up to a period later. Unused in lockstep', unit='s', low=0.0, high=1.0)
+
+
+MAX_LISTED_STEPS = 100
+"""Notices whose detections are still awaited, at most (more: a source that lost them)."""
 
 
 class TrackerNode(Node):
@@ -76,6 +85,14 @@ class TrackerNode(Node):
         on_arrival = self.gate is None and self.cfg.arrival_settle > 0.0
         self._io = connect(self, self.ports, counted_by(self.gate),
                            on_taken=self._on_detection if on_arrival else None)
+        # The detections each notice lists (by its step's stamp, then topic) whose step no
+        # update has served yet.
+        self._listed: dict[float, Counter] = {}
+        self._noticed = -math.inf  # the newest notice's stamp
+        self._served = -math.inf  # the newest detection's stamp at the last update
+        if on_arrival:
+            self.create_subscription(Header, names.SIM_STEP_DONE, self._on_sim_step,
+                                     qos.LOCKSTEP)
         if self.gate is not None:
             self.gate.count_outputs(self._io.published)
         self._marker_pub = self.create_publisher(MarkerArray, names.TRACK_MARKERS,
@@ -98,14 +115,63 @@ class TrackerNode(Node):
 
     def _on_detection(self, topic: str) -> None:
         # Detections only: a capture ends a track at the next update, whenever it comes.
-        if self._settle is None and topic.endswith(names.DETECTIONS):
-            self._settle = self.create_timer(self.cfg.arrival_settle, self._on_settled,
-                                             clock=self._steady)
+        if not topic.endswith(names.DETECTIONS):
+            return
+        if self._settle is None:
+            timer = None
+
+            def on_settle() -> None:
+                # A dispatch already queued when the timer was cancelled is not this one's.
+                if timer is not None and timer is self._settle:
+                    self._on_settled()
+            timer = self._settle = self.create_timer(self.cfg.arrival_settle, on_settle,
+                                                     clock=self._steady)
+        self._update_if_complete()
+
+    def _on_sim_step(self, msg: Header) -> None:
+        t = cv.time_from_msg(msg.stamp)
+        if t == self._noticed:
+            return  # a repeated notice: listed already
+        if t < self._noticed:
+            # Time went back (the sim restarted): what was listed is of the run before.
+            self._served = -math.inf
+            self._listed.clear()
+        self._noticed = t
+        listed = Counter({topic: n for topic, n in parse_manifest(msg.frame_id).items()
+                          if topic.endswith(names.DETECTIONS)})
+        # A step already updated on (its settle ran out first) adds nothing to wait for: a
+        # straggler of it is updated on at once.
+        if listed and t > self._served and len(self._listed) < MAX_LISTED_STEPS:
+            self._listed[t] = listed
+        self._update_if_complete()
+
+    def _update_if_complete(self) -> None:
+        # Every detection taken is of a step noticed, and every step noticed up to the
+        # newest of them has all the detections its notice lists.
+        if self._settle is None:
+            return
+        pending = self.ports.pending_steps()
+        newest = max(pending, default=None)
+        if newest is None or newest > self._noticed:
+            return
+        for t, listed in self._listed.items():
+            if t <= newest:
+                have = pending.get(t, Counter())
+                if any(have[topic] < n for topic, n in listed.items()):
+                    return
+        self._on_settled()
 
     def _on_settled(self) -> None:
+        # Cancelled first: destroying alone leaves a dispatch already queued (EventsExecutor).
+        self._settle.cancel()
         self.destroy_timer(self._settle)
         self._settle = None
         newest = self.ports.newest_pending
+        if newest is not None:
+            self._served = max(self._served, newest)
+            # What is still missing of these steps (lost, or sent before this node was
+            # matched) is not waited for again; later steps' lists stay.
+            self._listed = {t: c for t, c in self._listed.items() if t > newest}
         now = self.get_clock().now().nanoseconds * 1e-9
         self._free_step(now if newest is None else max(now, newest))
 
