@@ -258,7 +258,6 @@ class Probe:
                                  stamp('track', lambda m: tuple(m.data)), q)
         node.create_subscription(DiagnosticArray, names.PLANNER_STATUS, stamp('plan', header),
                                  q)
-
         self._node = node
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(node)

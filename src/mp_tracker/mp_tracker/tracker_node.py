@@ -7,13 +7,13 @@ on the steps the sim finished (``sim/step_done``) and then says so (``tracker/st
 Free-running, it updates once the detections that arrived are all of their sampling
 instant's: as soon as the sim's step notices (``sim/step_done``, which the sim publishes
 after each step's state in either mode) of every step up to theirs list no more of them
-than were taken, or else
-``arrival_settle`` wall seconds after the first arrived (detections from a source that
-publishes no notice); not at the next tick of its ``update_rate`` timer, which then only
-serves the instants that brought no detection (half a period late, so that it never takes
-an instant whose detections are still on their way): a detection's track is out within
-milliseconds instead of up to a period later. The hypothesised rest of each line is drawn
-in ``markers/tracks`` (a band per hypothesis, a label ``track_<id>: l/k``).
+than were taken, or else ``arrival_settle`` wall seconds after the first arrived
+(detections from a source that publishes no notice); not at the next tick of its
+``update_rate`` timer, which then only serves the instants that brought no detection (half
+a period late, so that it never takes an instant whose detections are still on their way):
+a detection's track is out within milliseconds instead of up to a period later. The
+hypothesised rest of each line is drawn in ``markers/tracks`` (a band per hypothesis, a
+label ``track_<id>: l/k``).
 """
 
 from collections import Counter
