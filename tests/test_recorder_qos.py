@@ -153,6 +153,45 @@ def test_bag_writes_qos_and_type_hash_like_rosbag2(tmp_path):
         assert msg.frame_id == 'map'
 
 
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_a_bag_names_jazzy_as_its_distribution(tmp_path, storage):
+    """As ``ros2 bag info`` reads it: metadata.yaml, and the copy the storage file holds."""
+    bag = BagWriter(tmp_path / 'bag', storage)
+    bag.add_topic('/a', 'std_msgs/msg/Header')
+    bag.write('/a', 1, serialize_message(Header(frame_id='map')))
+    bag.close()
+    meta = yaml.safe_load((tmp_path / 'bag/metadata.yaml').read_text())
+    assert meta['rosbag2_bagfile_information']['ros_distro'] == 'jazzy'
+    if storage == 'mcap':
+        with open(next((tmp_path / 'bag').glob('*.mcap')), 'rb') as f:
+            (record,) = [m for m in make_reader(f).iter_metadata() if m.name == 'rosbag2']
+        stored = yaml.safe_load(record.metadata['serialized_metadata'])
+        assert stored['ros_distro'] == 'jazzy'
+    else:
+        import sqlite3
+        with sqlite3.connect(next((tmp_path / 'bag').glob('*.db3'))) as db:
+            assert db.execute('SELECT ros_distro FROM schema').fetchall() == [('jazzy',)]
+            (text,), = db.execute('SELECT metadata FROM metadata').fetchall()
+        assert yaml.safe_load(text)['ros_distro'] == 'jazzy'
+    with AnyReader([tmp_path / 'bag']) as reader:  # rosbags still reads it
+        assert [reader.deserialize(raw, c.msgtype).frame_id
+                for c, _, raw in reader.messages()] == ['map']
+
+
+def test_the_recorder_keeps_its_clock_for_the_recording(ros_context, tmp_path):
+    """A bag's receive times in one clock: use_sim_time is not switched mid-recording."""
+    recorder = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter('output', value=str(tmp_path / 'bag')), Parameter('use_sim_time', value=True)])
+    try:
+        switched = recorder.set_parameters([Parameter('use_sim_time', value=False)])[0]
+        assert not switched.successful and 'one clock' in switched.reason
+        assert recorder.get_parameter('use_sim_time').value is True
+        assert recorder.set_parameters([Parameter('use_sim_time', value=True)])[0].successful
+    finally:
+        recorder.close()
+        recorder.destroy_node()
+
+
 def test_rosbags_hash_is_the_one_rclpy_reports(ros_context, tmp_path):
     """The bag's hashes come from rosbags' type store; the graph's from the rmw."""
     from geometry_msgs.msg import PoseWithCovarianceStamped

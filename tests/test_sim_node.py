@@ -12,6 +12,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
 from mp_msgs_py import conversions as cv, names, qos
+from mp_msgs_py.nodes import ConfigurationError
 from mp_msgs_py.scenario import load_scenario
 from mp_sim.evaders import scenario_evaders
 from mp_sim.sim_node import SimNode
@@ -128,6 +129,21 @@ def test_sim_refuses_use_sim_time(ros_context):
     sim, _, _ = make(ros_context, scenario='paper_open')
     result = sim.set_parameters([Parameter('use_sim_time', value=True)])[0]
     assert not result.successful and 'clock source' in result.reason
+    sim.destroy_node()
+
+
+def test_sim_started_on_sim_time_is_a_clear_error(ros_context):
+    with pytest.raises(ConfigurationError, match='use_sim_time: sim is the clock source'):
+        SimNode(context=ros_context, parameter_overrides=[
+            Parameter('scenario', value='paper_open'), Parameter('use_sim_time', value=True)])
+
+
+def test_sim_lockstep_is_fixed_for_the_run(ros_context):
+    """As every stage's: a sim leaving lockstep mid-run would step on without the stages."""
+    sim, _, _ = make(ros_context, scenario='paper_open', lockstep=True)
+    result = sim.set_parameters([Parameter('lockstep', value=False)])[0]
+    assert not result.successful and 'read-only' in result.reason
+    assert sim.cfg.lockstep is True
     sim.destroy_node()
 
 

@@ -39,9 +39,19 @@ from rosbags.rosbag2.storage_mcap import (
     write_channel,
     write_string,
 )
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import get_typestore, Stores
 
 _STORAGE = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+ROS_DISTRO = 'jazzy'
+"""The ROS distribution a bag's metadata names (``ros2 bag info``'s "ROS Distro"): the one
+whose message definitions it stores (``Stores.ROS2_JAZZY``), where rosbags' writer gives its
+own name."""
+
+
+def _named_distro(metadata: str) -> str:
+    """Return rosbags' metadata text with :data:`ROS_DISTRO` as its distribution."""
+    return metadata.replace('ros_distro: rosbags', f'ros_distro: {ROS_DISTRO}')
 INFINITE_NS = 2**63 - 1
 """rmw's infinite duration (deadline, lifespan, lease), in nanoseconds."""
 CHUNK_SECONDS = 0.5
@@ -76,8 +86,9 @@ class _McapStorage(McapWriter):
 
     rosbag2 (``MCAPStorage::create_topic``) gives a channel two metadata entries,
     ``offered_qos_profiles`` (the YAML list of the publishers' offered QoS) and
-    ``topic_type_hash`` (RIHS01); rosbags writes only the first. Built on rosbags 0.11.9's
-    MCAP record writers (requirements.txt pins it).
+    ``topic_type_hash`` (RIHS01); rosbags writes only the first. Its metadata record names
+    :data:`ROS_DISTRO`. Built on rosbags 0.11.9's MCAP record writers (requirements.txt
+    pins it).
     """
 
     def __init__(self, path: Path, compression) -> None:
@@ -116,9 +127,26 @@ class _McapStorage(McapWriter):
         self.channel_stats[connection.id] = 0
         write_channel(self.chunk.bio, self.channels[-1], self.schemas)
 
+    def close(self, version: int, metadata: str) -> None:
+        super().close(version, _named_distro(metadata))
+
+
+class _SqliteStorage(Sqlite3Writer):
+    """rosbags' sqlite3 storage, its schema and metadata naming :data:`ROS_DISTRO`."""
+
+    def close(self, version: int, metadata: str) -> None:
+        self.cursor.execute('UPDATE schema SET ros_distro = ?', (ROS_DISTRO,))
+        super().close(version, _named_distro(metadata))
+
 
 class _Writer(Writer):
-    STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: _McapStorage}
+    STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: _McapStorage,
+                       StoragePlugin.SQLITE3: _SqliteStorage}
+
+    def close(self) -> None:
+        metapath = self.metapath
+        super().close()
+        metapath.write_text(_named_distro(metapath.read_text('utf8')), 'utf8')
 
 
 class BagWriter:

@@ -30,7 +30,7 @@ from mp_msgs_py import conversions as cv, names, qos
 from mp_msgs_py.config import param, StageConfig
 from mp_msgs_py.lockstep import StepMaster
 from mp_msgs_py.markers import robots_markers, world_markers
-from mp_msgs_py.nodes import run
+from mp_msgs_py.nodes import ConfigurationError, run
 from mp_msgs_py.parameters import declare_config
 from mp_msgs_py.ports import connect
 from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario
@@ -45,6 +45,7 @@ FLOW_STEPS = 20
 """Steps the sim may run ahead of the recorder (writers keep the last 100 messages)."""
 FLOW_TIMEOUT = 5.0
 """Wall seconds to wait for a recorder that does not catch up (counted, reported)."""
+CLOCK_SOURCE = 'sim is the clock source: use_sim_time must be false'
 
 
 @dataclass(frozen=True)
@@ -54,8 +55,10 @@ class SimNodeConfig(StageConfig):
     real_time_factor: float = param(
         0.0, 'Simulated seconds per wall second; 0 runs as fast as possible (in lockstep: as '
         'fast as the chain answers)', low=0.0, high=1000.0, read_only=False)
+    # Read-only, as every stage's: a sim that left lockstep mid-run would step on without
+    # the stages, which go on waiting on its notices (the run no longer the lockstep one).
     lockstep: bool = param(False, 'Advance a step only after every controller answered the '
-                           'last one', read_only=False)
+                           'last one')
     lockstep_timeout: float = param(
         5.0, 'Wall seconds to wait for the controllers in lockstep before stepping anyway '
         '(counted as a lockstep timeout)', unit='s', low=0.001, high=600.0, read_only=False)
@@ -90,6 +93,10 @@ class SimNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('sim', **kwargs)
+        # Refused here as a change is by _on_set_parameters: rclpy has applied the start value
+        # before any callback can see it.
+        if self.get_parameter('use_sim_time').value:
+            raise ConfigurationError(f'use_sim_time: {CLOCK_SOURCE}')
         self.declare_parameter('scenario', DEFAULT_SCENARIO, ParameterDescriptor(
             description='Scenario file, or the name of a shipped scenario', read_only=True))
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -168,8 +175,7 @@ class SimNode(Node):
     def _on_set_parameters(self, params) -> SetParametersResult:
         for p in params:
             if p.name == 'use_sim_time' and p.value:
-                return SetParametersResult(
-                    successful=False, reason='sim is the clock source: use_sim_time must be false')
+                return SetParametersResult(successful=False, reason=CLOCK_SOURCE)
         return SetParametersResult(successful=True)
 
     def _on_stage_config(self, config: SimConfig) -> None:
