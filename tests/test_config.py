@@ -174,6 +174,35 @@ def test_a_writable_parameter_is_checked_by_the_dataclass_rule(ros_context):
         node.destroy_node()
 
 
+@pytest.mark.ros
+@pytest.mark.parametrize('start', [True, False])
+@pytest.mark.parametrize('node', ['tracker', 'planner', 'pursuit', 'fault_relay'])
+def test_a_running_node_keeps_its_clock(ros_context, node, start):
+    """use_sim_time stays what the node started with: a switch would jump its times."""
+    from rclpy.parameter import Parameter
+
+    from mp_bringup.fault_relay_node import FaultRelay
+    from mp_msgs_py.nodes import CLOCK_FIXED
+    from mp_planner.planner_node import PlannerNode
+    from mp_pursuit.pursuit_node import PursuitNode
+    from mp_tracker.tracker_node import TrackerNode
+    clock = [Parameter('use_sim_time', value=start)]
+    made = {'tracker': lambda: TrackerNode(context=ros_context, parameter_overrides=clock),
+            'planner': lambda: PlannerNode(context=ros_context, parameter_overrides=clock),
+            'pursuit': lambda: PursuitNode(context=ros_context, namespace='pursuer_0',
+                                           parameter_overrides=clock),
+            'fault_relay': lambda: FaultRelay(context=ros_context, parameter_overrides=[
+                *clock, Parameter('input', value='a'), Parameter('output', value='b')])}[node]()
+    try:
+        switched = made.set_parameters([Parameter('use_sim_time', value=not start)])[0]
+        assert not switched.successful and switched.reason == CLOCK_FIXED
+        assert made.get_parameter('use_sim_time').value is start
+        assert made.get_clock().ros_time_is_active is start
+        assert made.set_parameters([Parameter('use_sim_time', value=start)])[0].successful
+    finally:
+        made.destroy_node()
+
+
 def test_the_readme_parameter_tables_are_the_nodes_own(tmp_path):
     proc = subprocess.run([sys.executable, '-m', 'mp_bringup.parameter_table', '--check',
                            str(ROOT / 'README.md')], capture_output=True, text=True,

@@ -25,7 +25,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile
 
 from mp_bringup.faults import FaultConfig, FaultModel
-from mp_msgs_py.nodes import ConfigurationError, run
+from mp_msgs_py.nodes import ConfigurationError, keep_clock, run
 from mp_msgs_py.parameters import declare_config
 
 DEPTH = 100
@@ -45,6 +45,7 @@ class FaultRelay(Node):
 
     def __init__(self, **kwargs: Any):
         super().__init__('fault_relay', **kwargs)
+        keep_clock(self)
         for name, text in (('input', 'Topic to read (its publisher gives type and QoS)'),
                            ('output', 'Topic to republish on (what the consumer reads)')):
             self.declare_parameter(name, '', ParameterDescriptor(description=text,

@@ -23,11 +23,10 @@ import subprocess
 import sys
 from typing import Optional
 
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -41,7 +40,7 @@ from std_msgs.msg import Header
 
 from mp_bringup.bag import BagWriter, CHUNK_SECONDS, offered_qos
 from mp_msgs_py import names, qos
-from mp_msgs_py.nodes import float_range, run, when_stuck
+from mp_msgs_py.nodes import float_range, keep_clock, run, when_stuck
 from mp_msgs_py.qos import contract_profile
 
 
@@ -75,7 +74,8 @@ class RecorderNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('recorder', **kwargs)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        # Its bag's receive times come from its clock: one clock for the whole recording.
+        keep_clock(self)
         self.declare_parameter('output', 'bag', ParameterDescriptor(
             description='Folder of the bag to write (must not exist)', read_only=True))
         self.declare_parameter('storage', 'mcap', ParameterDescriptor(
@@ -108,16 +108,6 @@ class RecorderNode(Node):
         self.get_logger().info(f'recording to {self.bag.path}')
         when_stuck(lambda: self.repair_when_gone(os.getpid()))
         self._on_discover()
-
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        # The bag's receive times come from this node's clock: switched mid-recording, the
-        # bag would hold two clocks' times (sim seconds, then the epoch's).
-        for p in params:
-            if p.name == 'use_sim_time' and p.value != self.get_parameter('use_sim_time').value:
-                return SetParametersResult(
-                    successful=False, reason='use_sim_time is fixed for the recording: the '
-                    "bag's times come from one clock (set it at start)")
-        return SetParametersResult(successful=True)
 
     def repair_when_gone(self, pid: int) -> Optional[subprocess.Popen]:
         """Start the repair of the open bag, to run once process ``pid`` (this one) is gone.

@@ -20,7 +20,7 @@ import threading
 import time
 from typing import Callable, Optional, TypeVar
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, SetParametersResult
 import rclpy
 from rclpy.exceptions import (
     InvalidParameterTypeException,
@@ -49,6 +49,26 @@ none at all (``--ros-args -p name:=value`` and parameter files)."""
 
 USER_ERRORS = (ScenarioError, ConfigurationError, ConfigError, FileExistsError) + PARAMETER_ERRORS
 """Errors that come from the user's input: reported in one line, exit code 2."""
+
+
+CLOCK_FIXED = ('use_sim_time is fixed while the node runs: the times it stamps and keeps come '
+               'from one clock (set it at start)')
+"""Why :func:`keep_clock` refuses a change."""
+
+
+def keep_clock(node: Node) -> None:
+    """Refuse any change of ``node``'s ``use_sim_time`` once it runs.
+
+    rclpy switches a running node's clock at once: what it stamps, and the ages and periods
+    it keeps, would jump between sim seconds and the epoch's (a bag's receive times, a
+    track's age, a watchdog's timeout).
+    """
+    def check(params: list) -> SetParametersResult:
+        for p in params:
+            if p.name == 'use_sim_time' and p.value != node.get_parameter('use_sim_time').value:
+                return SetParametersResult(successful=False, reason=CLOCK_FIXED)
+        return SetParametersResult(successful=True)
+    node.add_on_set_parameters_callback(check)
 
 
 def float_range(lo: float, hi: float) -> list[FloatingPointRange]:

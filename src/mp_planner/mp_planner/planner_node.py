@@ -26,7 +26,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from mp_msgs_py import conversions as cv, names, qos
 from mp_msgs_py.lockstep import counted_by, StepGate
 from mp_msgs_py.markers import cells_markers
-from mp_msgs_py.nodes import run
+from mp_msgs_py.nodes import keep_clock, run
 from mp_msgs_py.parameters import declare_config
 from mp_msgs_py.ports import connect
 from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario
@@ -40,6 +40,7 @@ class PlannerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('planner', **kwargs)
+        keep_clock(self)
         d = ParameterDescriptor
         self.declare_parameter('scenario', DEFAULT_SCENARIO, d(
             description='Scenario file, or the name of a shipped scenario', read_only=True))

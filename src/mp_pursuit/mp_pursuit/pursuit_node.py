@@ -23,7 +23,7 @@ from rclpy.node import Node
 from mp_msgs_py import conversions as cv, names
 from mp_msgs_py.config import ConfigError
 from mp_msgs_py.lockstep import counted_by, StepGate
-from mp_msgs_py.nodes import ConfigurationError, int_range, run
+from mp_msgs_py.nodes import ConfigurationError, int_range, keep_clock, run
 from mp_msgs_py.parameters import declare_config
 from mp_msgs_py.ports import connect
 from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario, ScenarioError
@@ -36,6 +36,7 @@ class PursuitNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('pursuit', **kwargs)
+        keep_clock(self)
         self.declare_parameter('scenario', DEFAULT_SCENARIO, ParameterDescriptor(
             description='Scenario file, or the name of a shipped scenario', read_only=True))
         self.declare_parameter('pursuer', -1, ParameterDescriptor(

@@ -33,7 +33,7 @@ from mp_msgs_py import conversions as cv, names, qos
 from mp_msgs_py.config import param, StageConfig
 from mp_msgs_py.hypothesis import hypothesis_band
 from mp_msgs_py.lockstep import counted_by, parse_manifest, StepGate
-from mp_msgs_py.nodes import run
+from mp_msgs_py.nodes import keep_clock, run
 from mp_msgs_py.parameters import declare_config
 from mp_msgs_py.ports import connect
 from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario
@@ -62,6 +62,7 @@ class TrackerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('tracker', **kwargs)
+        keep_clock(self)
         self.declare_parameter('scenario', DEFAULT_SCENARIO, ParameterDescriptor(
             description='Scenario file, or the name of a shipped scenario', read_only=True))
         self.declare_parameter('lockstep', False, ParameterDescriptor(
