@@ -13,6 +13,7 @@ from mp_planner.channel import (
     best_channel,
     channel_reward,
     channel_waypoints,
+    MAX_CREDITED_TRACKS,
     smooth_waypoints,
     Weights,
 )
@@ -67,6 +68,38 @@ def test_channel_is_the_brute_force_maximum(case):
     assert all(g.has_edge(a, b) for a, b in zip(got.cells, got.cells[1:]))
     assert channel_reward(g, got.cells, start_xy, gain, observe, weights) == pytest.approx(
         got.reward, abs=1e-9)
+
+
+@given(small_graphs(), st.integers(MAX_CREDITED_TRACKS + 1, MAX_CREDITED_TRACKS + 3))
+@settings(max_examples=60, deadline=None)
+def test_past_the_credited_tracks_a_channel_still_claims_what_it_passes(case, tracks):
+    """More tracks than the search credits: it claims every track its cells hold.
+
+    Its reward is the arcs' sum, and it is the best channel for the first tracks' credit.
+    """
+    g, _, gain, weights, start_xy = case
+    rng = np.random.default_rng(tracks)
+    observe = {c: frozenset(j for j in range(tracks) if rng.random() < 0.4) for c in g.nodes}
+    gain = dict(gain)
+    gain[0] = 0.0
+    got = best_channel(g, 0, start_xy, gain, observe, weights)
+    passed = set().union(*(observe[c] for c in got.cells[1:]))
+    assert got.credited == passed
+    assert channel_reward(g, got.cells, start_xy, gain, observe, weights) == pytest.approx(
+        got.reward, abs=1e-9)
+    first = {c: seen & set(range(MAX_CREDITED_TRACKS)) for c, seen in observe.items()}
+    expected, _ = brute_force(g, 0, start_xy, gain, first, weights)
+    assert channel_reward(g, got.cells, start_xy, gain, first, weights) == pytest.approx(
+        expected, abs=1e-9)
+
+
+def test_nine_tracks_in_one_cell_are_all_credited():
+    g = nx.Graph([(0, 1)])
+    g.nodes[0]['centroid'], g.nodes[1]['centroid'] = (0.0, 0.0), (1.0, 0.0)
+    observe = {0: frozenset(), 1: frozenset(range(9))}
+    got = best_channel(g, 0, (0.0, 0.0), {0: 0.0, 1: 0.0}, observe, Weights(1.0, 1.0, 1.0))
+    assert got.cells == (0, 1) and got.credited == frozenset(range(9))
+    assert got.reward == pytest.approx(9.0 - 1.0)
 
 
 def test_dead_end_observation_cell_needs_a_simple_path():

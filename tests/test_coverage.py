@@ -90,6 +90,30 @@ def test_zero_without_sensors_and_when_k_exceeds_them():
     assert track_coverage(SQUARE, [[5, 5], [2, 2]], [1, 1], 3) == 0.0
 
 
+@pytest.mark.parametrize('discs', [0, 1, 3])
+def test_every_track_is_seen_by_at_least_none(discs):
+    centres, radii = random_configuration(np.random.default_rng(discs), SQUARE, discs)
+    assert track_coverage(SQUARE, centres, radii, 0) == 1.0
+    assert track_coverage(SQUARE, centres, radii, 0, tol=1e-6) == 1.0
+    if discs:
+        assert coverage_batch(SQUARE, centres[None], radii, 0) == pytest.approx([1.0], abs=1e-12)
+        assert coverage_gains(SQUARE, centres, radii, 0, 0, [[5, 5], [1, 1]]) == \
+            pytest.approx([0.0, 0.0], abs=1e-12)
+
+
+@pytest.mark.parametrize('candidates', [[[5.0, 5.0], [1.0, 1.0]], [[9.5, 2.0], [0.2, 9.9]]])
+def test_the_gains_of_a_lone_sensor_are_its_coverage_differences(candidates):
+    """One sensor (no others to sweep): the moved coverage minus the coverage now."""
+    centres, radii, k = np.array([[3.0, 3.0]]), np.array([1.0]), 1
+    now = track_coverage(SQUARE, centres, radii, k, panels_per_metre=2.0)
+    want = [track_coverage(SQUARE, [c], radii, k, panels_per_metre=2.0) - now
+            for c in candidates]
+    assert coverage_gains(SQUARE, centres, radii, k, 0, candidates) == \
+        pytest.approx(want, abs=1e-12)
+    lo, hi = heading_intervals(SQUARE, perimeter_rule(SQUARE), np.empty((0, 2)), [])
+    assert lo.shape == hi.shape == (len(perimeter_rule(SQUARE).weights), 0)
+
+
 @given(st.lists(st.tuples(st.floats(1, 9), st.floats(1, 9), st.floats(0.3, 2.0)),
                 min_size=1, max_size=5), st.integers(0, 4), st.floats(0.01, 0.5),
        st.integers(1, 3))

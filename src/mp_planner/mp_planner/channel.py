@@ -37,7 +37,8 @@ Graph = Union['nx.Graph', 'CellLinks']
 """A cell graph: a decomposition's links, or a networkx graph with the same attributes."""
 
 MAX_CREDITED_TRACKS = 8
-"""Tracks beyond this many are not credited (the product graph has 2^m layers)."""
+"""Tracks the search credits (the product graph has 2^m layers): with more, the first ones
+by id; a channel that passes any other is credited for it too (:func:`best_channel`)."""
 
 
 @dataclass(frozen=True)
@@ -254,14 +255,18 @@ def best_channel(graph: Graph, start: int, start_xy: Sequence[float],
                  weights: Weights, prepared: CellGraph | None = None) -> Channel:
     """Return the simple path from ``start`` of maximum reward (see the module doc).
 
-    ``prepared`` is :func:`cell_graph` of ``graph``, for callers that search it often.
+    ``prepared`` is :func:`cell_graph` of ``graph``, for callers that search it often. With
+    more than :data:`MAX_CREDITED_TRACKS` tracks observed, the path is the best for the first
+    ones' credit (by id); every other track it passes is credited too, so its reward is
+    still :func:`channel_reward` of its cells.
     """
     if weights.w3 < 0.0:
         raise ValueError(f'w3 must be >= 0 (the bounds need arc costs >= 0), got {weights.w3}')
     prepared = cell_graph(graph) if prepared is None else prepared
     comp = prepared.component(start)
     component = comp.cells
-    tracks = sorted(set().union(*observe.values()) if observe else set())[:MAX_CREDITED_TRACKS]
+    every = sorted(set().union(*observe.values()) if observe else set())
+    tracks = every[:MAX_CREDITED_TRACKS]
     bit = {j: 1 << i for i, j in enumerate(tracks)}
     mask = dict.fromkeys(component, 0)
     of_set: dict = {}  # many cells hold the same tracks
@@ -319,6 +324,11 @@ def best_channel(graph: Graph, start: int, start_xy: Sequence[float],
                 # Deeper paths first among equal bounds: with w3 = 0 all bounds tie.
                 heapq.heappush(open_paths, (-bound, -len(path), next(tie), path + (n,), m2,
                                             l2))
+    if len(every) > len(tracks):
+        passed = set().union(*(observe.get(c, ()) for c in best.cells[1:])) - set(tracks)
+        if passed:
+            best = Channel(best.cells, best.credited | passed, best.length,
+                           best.reward + w1 * len(passed))
     return best
 
 

@@ -297,6 +297,9 @@ def _intervals(g: _Geometry, points: np.ndarray, normals: np.ndarray, centres: n
     With ``detail``, also which extreme point bounds each end (G, m, n, 2): -1 the tangent
     formula, else the index of the chosen candidate of a disc sticking out of S.
     """
+    if not radii.shape[1]:  # no discs (one sensor's others): no intervals
+        lo = np.zeros(points.shape[:2] + (0,))
+        return (lo, lo.copy(), np.full(lo.shape + (2,), -1)) if detail else (lo, lo.copy())
     # Coordinates apart, each contiguous, and in place where a temporary would do: the
     # same operations on the same values as on (..., 2) vectors, with fewer passes and
     # fresh arrays.
@@ -384,7 +387,9 @@ def heading_intervals(boundary: np.ndarray, rule: PerimeterRule, centres: np.nda
 def covered_measure(lo: np.ndarray, hi: np.ndarray, k: int) -> np.ndarray:
     """Return, per row, the measure of angles covered by at least ``k`` of the intervals."""
     m, n = lo.shape
-    if n < k or n == 0:
+    if k <= 0:  # every heading is met by at least none
+        return np.full(m, np.pi)
+    if n < k:
         return np.zeros(m)
     valid = hi > lo
     ends = np.concatenate([np.where(valid, lo, 0.0), np.where(valid, hi, 0.0)], axis=1)
@@ -492,6 +497,8 @@ def track_coverage(boundary: np.ndarray, centres: np.ndarray, radii: np.ndarray,
     g = _geometry(boundary)
     centres = np.asarray(centres, dtype=float).reshape(-1, 2)
     radii = np.asarray(radii, dtype=float).reshape(-1)
+    if k <= 0:
+        return 1.0  # every track is seen by at least none
     if len(centres) < k:
         return 0.0
     breaks = _crossings(g, centres, radii)
