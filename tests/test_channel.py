@@ -70,15 +70,16 @@ def test_channel_is_the_brute_force_maximum(case):
         got.reward, abs=1e-9)
 
 
-@given(small_graphs(), st.integers(MAX_CREDITED_TRACKS + 1, MAX_CREDITED_TRACKS + 3))
+@given(small_graphs(), st.integers(MAX_CREDITED_TRACKS + 1, MAX_CREDITED_TRACKS + 3),
+       st.integers(0, 2**32 - 1))
 @settings(max_examples=60, deadline=None)
-def test_past_the_credited_tracks_a_channel_still_claims_what_it_passes(case, tracks):
+def test_past_the_credited_tracks_a_channel_still_claims_what_it_passes(case, tracks, seed):
     """More tracks than the search credits: it claims every track its cells hold.
 
     Its reward is the arcs' sum, and it is the best channel for the first tracks' credit.
     """
     g, _, gain, weights, start_xy = case
-    rng = np.random.default_rng(tracks)
+    rng = np.random.default_rng(seed)  # hypothesis draws it: its failures shrink and replay
     observe = {c: frozenset(j for j in range(tracks) if rng.random() < 0.4) for c in g.nodes}
     gain = dict(gain)
     gain[0] = 0.0
@@ -87,7 +88,9 @@ def test_past_the_credited_tracks_a_channel_still_claims_what_it_passes(case, tr
     assert got.credited == passed
     assert channel_reward(g, got.cells, start_xy, gain, observe, weights) == pytest.approx(
         got.reward, abs=1e-9)
-    first = {c: seen & set(range(MAX_CREDITED_TRACKS)) for c, seen in observe.items()}
+    # The first by id among the tracks observed (a seed can leave an id in no cell).
+    credited = set(sorted(set().union(*observe.values()))[:MAX_CREDITED_TRACKS])
+    first = {c: seen & credited for c, seen in observe.items()}
     expected, _ = brute_force(g, 0, start_xy, gain, first, weights)
     assert channel_reward(g, got.cells, start_xy, gain, first, weights) == pytest.approx(
         expected, abs=1e-9)

@@ -203,6 +203,40 @@ def test_a_running_node_keeps_its_clock(ros_context, node, start):
         made.destroy_node()
 
 
+@pytest.mark.ros
+def test_an_atomic_change_another_callback_refuses_changes_nothing(ros_context):
+    """A config takes a change only once the whole set is made (ros2 param load, atomic)."""
+    from rclpy.parameter import Parameter
+
+    from mp_bringup.fault_relay_node import FaultRelay
+    from mp_pursuit.pursuit_node import PursuitNode
+    relay = FaultRelay(context=ros_context, parameter_overrides=[
+        Parameter('input', value='a'), Parameter('output', value='b')])
+    pursuit = PursuitNode(context=ros_context, namespace='pursuer_0')
+    try:
+        # keep_clock refuses the clock: the drop that came with it is not taken either.
+        refused = relay.set_parameters_atomically([Parameter('drop', value=1.0),
+                                                   Parameter('use_sim_time', value=True)])
+        assert not refused.successful
+        assert relay.get_parameter('drop').value == 0.0 and relay.model.config.drop == 0.0
+        assert relay.set_parameters_atomically([Parameter('drop', value=1.0)]).successful
+        assert relay.model.config.drop == 1.0
+        # The pursuit's own rule refuses the handover: the tolerance with it stays as it was.
+        before = pursuit.pursuer.config
+        refused = pursuit.set_parameters_atomically([
+            Parameter('waypoint_tolerance', value=0.2), Parameter('handover', value=4.5)])
+        assert not refused.successful and 'turn radii' in refused.reason
+        assert pursuit.pursuer.config == before
+        assert pursuit.get_parameter('waypoint_tolerance').value == before.waypoint_tolerance
+        # A later change starts from the parameters as they are, not from the refused set.
+        assert pursuit.set_parameters([Parameter('handover', value=0.6)])[0].successful
+        assert pursuit.pursuer.config.waypoint_tolerance == before.waypoint_tolerance
+        assert pursuit.pursuer.config.handover == 0.6
+    finally:
+        relay.destroy_node()
+        pursuit.destroy_node()
+
+
 def test_the_readme_parameter_tables_are_the_nodes_own(tmp_path):
     proc = subprocess.run([sys.executable, '-m', 'mp_bringup.parameter_table', '--check',
                            str(ROOT / 'README.md')], capture_output=True, text=True,

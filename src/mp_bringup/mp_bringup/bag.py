@@ -14,6 +14,7 @@ and writes the messages found into a complete bag of the same name.
 
 from dataclasses import dataclass
 from io import BytesIO
+import os
 from pathlib import Path
 import shutil
 import tempfile
@@ -47,16 +48,16 @@ ROS_DISTRO = 'jazzy'
 """The ROS distribution a bag's metadata names (``ros2 bag info``'s "ROS Distro"): the one
 whose message definitions it stores (``Stores.ROS2_JAZZY``), where rosbags' writer gives its
 own name."""
-
-
-def _named_distro(metadata: str) -> str:
-    """Return rosbags' metadata text with :data:`ROS_DISTRO` as its distribution."""
-    return metadata.replace('ros_distro: rosbags', f'ros_distro: {ROS_DISTRO}')
 INFINITE_NS = 2**63 - 1
 """rmw's infinite duration (deadline, lifespan, lease), in nanoseconds."""
 CHUNK_SECONDS = 0.5
 """Wall seconds after which the chunk being written goes to the file (crash safety)."""
 MCAP_MAGIC = b'\x89MCAP0\r\n'
+
+
+def _named_distro(metadata: str) -> str:
+    """Return rosbags' metadata text with :data:`ROS_DISTRO` as its distribution."""
+    return metadata.replace('ros_distro: rosbags', f'ros_distro: {ROS_DISTRO}')
 
 
 def _qos_time(ns: Optional[int]) -> QosTime:
@@ -146,7 +147,10 @@ class _Writer(Writer):
     def close(self) -> None:
         metapath = self.metapath
         super().close()
-        metapath.write_text(_named_distro(metapath.read_text('utf8')), 'utf8')
+        # Renamed over the old one: a crash mid-write leaves rosbags' whole file, not half.
+        tmp = metapath.with_name(metapath.name + '.tmp')
+        tmp.write_text(_named_distro(metapath.read_text('utf8')), 'utf8')
+        os.replace(tmp, metapath)
 
 
 class BagWriter:

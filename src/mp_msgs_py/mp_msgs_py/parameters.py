@@ -42,13 +42,17 @@ def descriptor(meta: Param, kind: type) -> ParameterDescriptor:
 
 
 def declare_config(node: Node, cls: type[C],
-                   on_change: Optional[Callable[[C], None]] = None) -> C:
+                   on_change: Optional[Callable[[C], None]] = None,
+                   check: Optional[Callable[[C], None]] = None) -> C:
     """Declare every parameter of ``cls`` on ``node``; return the config they give.
 
     Values out of range or of the wrong type are refused by rclpy itself when declared
     (``InvalidParameterValueException``, reported by :func:`mp_msgs_py.nodes.run` in one
-    line). With ``on_change``, a later change of a writable parameter is checked by the
-    dataclass's rule and, if allowed, handed over as a new config.
+    line). A later change of a writable parameter is checked by the dataclass's rule and by
+    ``check`` (which refuses by raising ``ConfigError``: a rule across the node's state); the
+    new config is handed to ``on_change`` only once the change is made, that is once every
+    callback of the node has accepted all of it (an atomic set that another refuses changes
+    nothing here either).
     """
     spec = {name: (kind, meta) for name, _, kind, meta in params_of(cls)}
     for name, default, kind, meta in params_of(cls):
@@ -61,22 +65,29 @@ def declare_config(node: Node, cls: type[C],
         raise ConfigError(exc.name, exc.reason) from None
     current = [config]
 
-    def on_set(params: list[Any]) -> SetParametersResult:
+    def changed(params: list[Any]) -> Optional[C]:
         mine = {p.name: p.value for p in params if p.name in spec}
         if not mine:
-            return SetParametersResult(successful=True)
+            return None
+        checked = {n: check_value(n, *spec[n], v) for n, v in mine.items()}
+        return type(current[0])(**{**{n: getattr(current[0], n) for n in spec}, **checked})
+
+    def on_set(params: list[Any]) -> SetParametersResult:
         try:
-            checked = {n: check_value(n, *spec[n], v) for n, v in mine.items()}
-            new = type(current[0])(**{**{n: getattr(current[0], n) for n in spec}, **checked})
+            new = changed(params)
+            if new is not None and check is not None:
+                check(new)
         except ConfigError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        if on_change is not None:
-            try:
-                on_change(new)  # may refuse it too (a rule across the node's state)
-            except ConfigError as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
-        current[0] = new
         return SetParametersResult(successful=True)
 
+    def on_made(params: list[Any]) -> None:
+        new = changed(params)  # accepted by on_set: the same values pass again
+        if new is not None:
+            current[0] = new
+            if on_change is not None:
+                on_change(new)
+
     node.add_on_set_parameters_callback(on_set)
+    node.add_post_set_parameters_callback(on_made)
     return config

@@ -49,7 +49,7 @@ class PursuitNode(Node):
         self.declare_parameter('wait_for_planner', False, ParameterDescriptor(
             description='With answer_odometry, answer only once the planner has finished the '
             'same step (planner/step_done): the full lockstep chain', read_only=True))
-        config = declare_config(self, PursuitConfig, self._on_config)
+        config = declare_config(self, PursuitConfig, self._on_config, self._check_handover)
 
         sc = load_scenario(self.get_parameter('scenario').value)
         index = self.get_parameter('pursuer').value
@@ -99,7 +99,6 @@ class PursuitNode(Node):
                               f'({4 * self.spec.turn_radius:g} m)')
 
     def _on_config(self, config: PursuitConfig) -> None:
-        self._check_handover(config)  # refused (raised) before it is taken
         self.ports.stage.config = config
 
     def _now(self) -> float:

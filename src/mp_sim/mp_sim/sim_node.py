@@ -46,6 +46,8 @@ FLOW_STEPS = 20
 FLOW_TIMEOUT = 5.0
 """Wall seconds to wait for a recorder that does not catch up (counted, reported)."""
 CLOCK_SOURCE = 'sim is the clock source: use_sim_time must be false'
+"""Why the sim refuses sim time, at start and as a change: it publishes /clock, so a
+sim-time clock would wait on itself."""
 
 
 @dataclass(frozen=True)
