@@ -278,3 +278,31 @@ def test_stop_all_signals_every_process_before_it_waits_and_escalates(tmp_path):
     assert [sorted(log) for log in logs] == [['SIGINT', 'exit']] * 2 + [
         ['SIGINT', 'SIGTERM', 'exit']]
     assert max(float(log['SIGINT']) for log in logs) < min(float(log['exit']) for log in logs)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('value', [
+    'run #1/paper.yaml', 'a: b/c.yaml', '[x]/c.yaml', '{x}', "it's.yaml", '2024', 'on',
+    'true', 'null', '~', '', '- a', '"q"', 'ünï/ç.yaml', "'", "a ''b''",
+])
+def test_a_string_parameter_reaches_the_node_as_the_same_string(value, ros_domain):
+    """The launcher's ``-p name:=value`` text, which rcl reads as YAML, reads back as itself.
+
+    Read by rcl's own argument parser, as a started node would (a private context).
+    """
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+    spec = NodeSpec('sim', sys.executable + '/x', params={'scenario': value, 'seed': 3,
+                                                          'lockstep': True, 'rate': 2.5})
+    cmd = launcher.command_line(spec)
+    ctx = Context()
+    rclpy.init(args=cmd, context=ctx, domain_id=ros_domain)
+    try:
+        node = Node('sim', context=ctx, automatically_declare_parameters_from_overrides=True)
+        got = {name: node.get_parameter(name).value
+               for name in ('scenario', 'seed', 'lockstep', 'rate')}
+        node.destroy_node()
+    finally:
+        ctx.try_shutdown()
+    assert got == {'scenario': value, 'seed': 3, 'lockstep': True, 'rate': 2.5}

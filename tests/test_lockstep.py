@@ -4,6 +4,7 @@ import random
 
 from conftest import spin_until
 from geometry_msgs.msg import PointStamped
+from hypothesis import given, settings, strategies as st
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
@@ -38,6 +39,43 @@ def test_cadence_late_start_keeps_the_grid():
     assert cadence.due(3.0)
     with pytest.raises(ValueError):
         Cadence(0.0)
+
+
+class _Stepping:
+    """The rule as it was first written: one instant at a time (the reference)."""
+
+    def __init__(self, period: float):
+        self.period, self.count = period, 0
+
+    def due(self, t: float) -> bool:
+        if t < self.count * self.period - 1e-9:
+            return False
+        while self.count * self.period <= t + 1e-9:
+            self.count += 1
+        return True
+
+
+@given(st.sampled_from([0.01, 0.05, 0.1, 0.3, 1.0 / 3.0, 1.0, 7.0]),
+       st.lists(st.floats(0.0, 50.0), min_size=1, max_size=60))
+@settings(max_examples=300, deadline=None)
+def test_cadence_jumps_to_the_instant_the_stepping_rule_finds(period, gaps):
+    """Late calls and steps on and near the grid: due exactly when one instant at a time is."""
+    cadence, reference = Cadence(period), _Stepping(period)
+    t = 0.0
+    for gap in gaps:
+        # Half the steps land on a grid instant or a rounding away from one.
+        t += gap if gap < 25.0 else round(gap / period) * period - t % period
+        for at in (t, t + 1e-9, t - 1e-9):
+            assert cadence.due(at) == reference.due(at), (period, at)
+
+
+def test_cadence_on_a_wall_clock_is_due_at_once_and_then_on_its_grid():
+    """The first call at the epoch's seconds (a node on the wall clock) does not step there."""
+    cadence = Cadence(0.1)
+    t = 1_766_620_000.04
+    assert cadence.due(t)
+    assert not cadence.due(t + 0.05)
+    assert cadence.due(t + 0.07)  # the next instant, 1_766_620_000.1
 
 
 EXECUTORS = [pytest.param(SingleThreadedExecutor, id='single-threaded'),

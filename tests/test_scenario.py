@@ -2,6 +2,7 @@
 
 import copy
 import math
+import os
 from pathlib import Path
 import subprocess
 
@@ -148,6 +149,21 @@ def test_unreadable_files(tmp_path, text, reason):
 def test_missing_file_lists_shipped_scenarios():
     with pytest.raises(ScenarioError, match='no such file.*paper'):
         load_scenario('no_such_scenario')
+
+
+def test_a_named_pipe_is_refused_not_waited_on(tmp_path):
+    """Opening a FIFO blocks until a writer comes: it is refused before it is opened."""
+    fifo = tmp_path / 'fifo.yaml'
+    os.mkfifo(fifo)
+    with pytest.raises(ScenarioError, match='named pipe'):
+        load_scenario(str(fifo))
+
+
+def test_a_bare_name_of_a_file_here_says_how_to_give_it(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / '2024').write_text('name: x\n')
+    with pytest.raises(ScenarioError, match=r'no such file.*give \./2024'):
+        load_scenario('2024')
 
 
 @pytest.mark.parametrize('tool', ['check_scenario', 'marco_polo'])

@@ -36,6 +36,7 @@ import argparse
 import contextlib
 from dataclasses import dataclass, field
 import json
+import math
 import os
 from pathlib import Path
 import re
@@ -45,7 +46,7 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Any, Collection, IO, Mapping, Optional, Sequence
+from typing import Any, Callable, Collection, IO, Mapping, Optional, Sequence
 
 import yaml
 
@@ -231,8 +232,13 @@ def node_parameters(assignments: Sequence[str]) -> dict[str, dict[str, Any]]:
 
 
 def _ros_value(value: object) -> str:
+    """Return ``value`` as ``-p name:=value`` text, which rcl reads as YAML."""
     if isinstance(value, bool):
         return 'true' if value else 'false'
+    if isinstance(value, str):
+        # Quoted, a string stays the string it is: a path holding ' #', ': ' or '[', or
+        # one that reads as a number or a bool ('2024', 'on'), would not.
+        return "'" + value.replace("'", "''") + "'"
     return str(value)
 
 
@@ -686,6 +692,54 @@ def repair_if_needed(bag: Path, code: Optional[int], out: IO[str]) -> None:
         out.write(f'marco_polo: the bag cannot be repaired: {exc}\n')
 
 
+def _refused_options(args: argparse.Namespace) -> str:
+    """Return why these options cannot go together, '' if they can."""
+    if args.time_limit is not None and not (0.0 < args.time_limit < math.inf):
+        return f'--time-limit must be a number of seconds > 0, got {args.time_limit:g}'
+    if args.in_process:
+        for given, option, why in (
+                (args.nodes is not None, '--nodes', 'starts node processes; --in-process has '
+                 'none'),
+                (args.respawn is not None, '--respawn', 'restarts node processes; '
+                 '--in-process has none'),
+                (args.sim_only, '--sim-only', 'runs the sim node alone; --in-process steps '
+                 'every stage'),
+                (not args.record, '--no-record', 'drops the bag and the report drawn from it; '
+                 '--in-process records no bag and always writes its report')):
+            if given:
+                return f'{option} {why}'
+    return ''
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    """Return whether ``path`` is ``folder`` or lies under it (links resolved)."""
+    try:
+        path, folder = path.resolve(), folder.resolve()
+    except (OSError, RuntimeError):
+        return False
+    return path == folder or folder in path.parents
+
+
+class _TimeLimitError(Exception):
+    """The in-process run passed ``--time-limit`` at simulated time ``t``."""
+
+    def __init__(self, t: float):
+        super().__init__(t)
+        self.t = t
+
+
+def _wall_limit(limit: Optional[float]) -> Optional[Callable[[float], None]]:
+    """Return an ``on_step`` that stops an in-process run after ``limit`` wall seconds."""
+    if limit is None:
+        return None
+    deadline = time.monotonic() + limit
+
+    def check(t: float) -> None:
+        if time.monotonic() > deadline:
+            raise _TimeLimitError(t)
+    return check
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line interface of ``marco_polo``."""
     parser = argparse.ArgumentParser(
@@ -737,9 +791,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Optional[list[str]] = None) -> int:
     """Run a scenario end to end."""
     args = build_parser().parse_args(argv)
-    if args.nodes is not None and args.in_process:
-        print('marco_polo: error: --nodes starts node processes; --in-process has none',
-              file=sys.stderr)
+    refused = _refused_options(args)
+    if refused:
+        print(f'marco_polo: error: {refused}', file=sys.stderr)
         return 2
     if args.real_time_factor is not None:
         args.param.append(f'sim.real_time_factor={args.real_time_factor!r}')
@@ -767,10 +821,6 @@ def main(argv: Optional[list[str]] = None) -> int:
         part = " (this host's part of the run: --nodes)"
     respawn: set[str] = set()
     if args.respawn is not None:
-        if args.in_process:
-            print('marco_polo: error: --respawn restarts node processes; --in-process has none',
-                  file=sys.stderr)
-            return 2
         if not (0.0 <= args.respawn_delay <= 600.0) or not (1 <= args.respawn_limit <= 1000):
             print('marco_polo: error: --respawn-delay must be in [0, 600] s and '
                   '--respawn-limit in [1, 1000]', file=sys.stderr)
@@ -781,6 +831,12 @@ def main(argv: Optional[list[str]] = None) -> int:
         except ValueError as exc:
             print(f'marco_polo: error: {exc}', file=sys.stderr)
             return 2
+    inside = _inside(Path(scenario.source), output)
+    if inside:
+        print(f'marco_polo: error: --scenario {scenario.source} lies inside --output {output}, '
+              'which this run replaces: copy it out or choose another --output',
+              file=sys.stderr)
+        return 2
     try:
         prepare_output(output)
     except (FileExistsError, OSError) as exc:
@@ -792,11 +848,17 @@ def main(argv: Optional[list[str]] = None) -> int:
         print(f'marco_polo: {scenario.name}: in-process runner -> {output}')
         with ReportAhead() as reporter:  # imports the plotting alongside the run
             try:
-                run_data = run_in_process(scenario, stage_configs(params))
+                run_data = run_in_process(scenario, stage_configs(params),
+                                          on_step=_wall_limit(args.time_limit))
                 report = reporter.write(scenario, run_data, output, args.animation)
             except KeyboardInterrupt:
                 print('marco_polo: interrupted (exit 130)')
                 return 130
+            except _TimeLimitError as exc:
+                print(f'marco_polo: the run took longer than {args.time_limit:g} s, stopped '
+                      f'at {exc.t:g} s simulated')
+                print('marco_polo: run failed (exit 1)')
+                return 1
         print(report.text)
         print('marco_polo: run completed (exit 0)')
         return 0

@@ -5,6 +5,8 @@ in the in-process runner) they must decide on exactly the same steps, so the rul
 function of the step time, not a timer.
 """
 
+import math
+
 
 class Cadence:
     """Due at ``0, period, 2 period, ...`` (the first step at or after each instant)."""
@@ -20,7 +22,14 @@ class Cadence:
         """Return whether the task runs at ``t``; if so, schedule the next instant after it."""
         if t < self._count * self.period - self._tolerance:
             return False
-        # Skip instants already passed (a late first call), keeping the grid.
-        while self._count * self.period <= t + self._tolerance:
-            self._count += 1
+        # Skip instants already passed (a late first call, keeping the grid) in one jump: on
+        # a wall clock the first call comes some 1.7e9 s after instant 0. The count is the
+        # least n >= the count with n * period > t + tolerance (products, as it is compared).
+        limit = t + self._tolerance
+        n = max(self._count, math.floor(limit / self.period))
+        while n > self._count and (n - 1) * self.period > limit:
+            n -= 1
+        while n * self.period <= limit:
+            n += 1
+        self._count = n
         return True

@@ -18,6 +18,7 @@ from importlib import resources
 import math
 from pathlib import Path
 import re
+import stat
 from typing import Any, Callable, Optional
 import unicodedata
 
@@ -645,11 +646,19 @@ def load_scenario(name_or_path: str) -> Scenario:
     path = scenario_path(name_or_path)
     source = str(path)
     try:
+        # Opening a named pipe waits for a writer, for ever if none comes; and every node
+        # reads the file again, so a pipe's one reading could not serve a run anyway.
+        mode = path.stat().st_mode
+        if stat.S_ISFIFO(mode) or stat.S_ISSOCK(mode):
+            raise ScenarioError(source, '', 'is a named pipe or socket, not a file (every '
+                                'node of a run reads the scenario file itself)')
         with open(path, 'rb') as f:
             data = f.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         extra = f' (shipped scenarios: {", ".join(shipped_scenarios())})' if '/' not in \
             name_or_path else ''
+        if path != Path(name_or_path) and Path(name_or_path).is_file():
+            extra += f'; for the file {name_or_path} in this folder, give ./{name_or_path}'
         raise ScenarioError(source, '', f'no such file{extra}') from None
     except OSError as exc:
         raise ScenarioError(source, '', f'cannot be read: {exc.strerror or exc}') from None
