@@ -67,3 +67,12 @@ def test_whole_listing_without_a_pipe_closing(bag):
     assert len(lines) == 3 + TOPICS
     assert lines[-1].split() == [f'/topic_{TOPICS - 1:04d}{LONG}', '1',
                                  'std_msgs/msg/Header']
+
+
+def test_an_npz_that_cannot_be_written_is_one_line_and_exit_1(bag, tmp_path, capsys):
+    from mp_bringup.bag_summary import main
+    (tmp_path / 'afile').write_text('')
+    assert main([str(bag), '--npz', str(tmp_path / 'afile' / 'run.npz')]) == 1
+    err = capsys.readouterr().err
+    assert err.splitlines() == [f'bag_summary: error: --npz {tmp_path}/afile/run.npz: cannot '
+                                'be written: Not a directory']

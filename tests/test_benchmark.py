@@ -155,3 +155,32 @@ def test_a_capture_counts_as_pursued_only_after_a_pursuit_of_that_target():
                         {'t': 9.0, 'pursuer': 3, 'track': 6, 'target': 2}]}  # after it
     x = report.summarize([row])[('default', 'paper')]
     assert (x.chased, round(x.captured[0] * x.targets)) == (1, 3)
+
+
+@pytest.mark.parametrize('args, content, message', [
+    (['--workers', '0'], None, '--workers must be at least 1'),
+    (['--results', '{tmp}/afile/r.jsonl'], None, 'afile is a file, not a folder'),
+    (['--results', '{tmp}'], None, 'is a folder, not a file'),
+    (['--report-only', '--results', '{tmp}/none.jsonl'], None,
+     'none.jsonl: no such file (--report-only reads its rows)'),
+    (['--report-only', '--results', '{tmp}/r.jsonl'], b'\xff\xfe\n',
+     'r.jsonl: not a results file (not UTF-8 text, byte 0)'),
+    (['--report-only', '--results', '{tmp}/r.jsonl'], b'{"a": 1}\n',
+     "r.jsonl:1: not a row of mission_benchmark (a JSON object with 'suite', 'seed' and "
+     "'strategy')"),
+], ids=['workers', 'under-a-file', 'a-folder', 'missing', 'not-utf8', 'not-a-row'])
+def test_a_results_file_or_option_that_cannot_work_is_a_clear_error(tmp_path, capsys, args,
+                                                                    content, message):
+    """Refused before any scenario is placed or run: exit 2, the last stderr line says why."""
+    from mp_bringup.benchmark import main
+    (tmp_path / 'afile').write_text('')
+    if content is not None:
+        (tmp_path / 'r.jsonl').write_bytes(content)
+    with pytest.raises(SystemExit) as stop:
+        code = main(['--quick', '--suites', 'default',
+                     *(a.format(tmp=tmp_path) for a in args)])
+        raise SystemExit(code)
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert err.splitlines()[-1].endswith(message) and 'Traceback' not in err, err
+    assert not (tmp_path / 'placements.json').exists()

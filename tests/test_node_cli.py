@@ -88,3 +88,26 @@ def test_a_value_the_node_refuses_itself_is_one_line_and_exit_2(tmp_path, ros_do
     lines = proc.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith('pursuit: error: parameter handover: 4.9'), \
         proc.stderr
+
+
+@pytest.mark.parametrize('exe, args, expected', [
+    ('recorder', ['-p', 'storage:=foo'],
+     "recorder: error: parameter storage: must be one of mcap, sqlite3, got 'foo'"),
+    ('recorder', ['-p', 'exclude:=a('],
+     "recorder: error: parameter exclude: 'a(' is not a regular expression: missing ), "
+     'unterminated subpattern at position 1'),
+    ('recorder', ['-p', 'output:=afile/bag'],
+     'recorder: error: parameter output: afile is a file, not a folder: no bag can go in it'),
+    ('recorder', ['-p', 'output:=old'],
+     'recorder: error: parameter output: old exists: a bag is never overwritten'),
+    ('sim', ['-p', 'status_file:=afile/status.json'],
+     'sim: error: parameter status_file: {tmp}/afile is not a folder this node can write in'),
+], ids=['storage', 'exclude', 'output-under-a-file', 'output-exists', 'status-under-a-file'])
+def test_a_file_or_choice_that_cannot_work_is_refused_at_start(exe, args, expected, tmp_path,
+                                                              ros_domain):
+    """Before the node records or simulates anything (the sim's, after the whole run, before)."""
+    (tmp_path / 'afile').write_text('')
+    (tmp_path / 'old').mkdir()
+    proc = run_node(exe, args, tmp_path, ros_domain, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.splitlines() == [expected.format(tmp=tmp_path)]

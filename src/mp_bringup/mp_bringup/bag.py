@@ -44,6 +44,8 @@ from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import get_typestore, Stores
 
 _STORAGE = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+STORAGES = tuple(_STORAGE)
+"""The storages a bag can be written in (``ros2 bag record -s``)."""
 ROS_DISTRO = 'jazzy'
 """The ROS distribution a bag's metadata names (``ros2 bag info``'s "ROS Distro"): the one
 whose message definitions it stores (``Stores.ROS2_JAZZY``), where rosbags' writer gives its
@@ -162,6 +164,9 @@ class BagWriter:
         self.path = Path(path)
         if self.path.exists():
             raise FileExistsError(f'{self.path} exists: a bag is never overwritten')
+        above = next((p for p in self.path.parents if p.exists()), None)
+        if above is not None and not above.is_dir():
+            raise NotADirectoryError(f'{above} is a file, not a folder: no bag can go in it')
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._typestore = get_typestore(Stores.ROS2_JAZZY)
         self._writer = _Writer(self.path, version=9, storage_plugin=_STORAGE[storage])

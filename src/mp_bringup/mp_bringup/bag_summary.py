@@ -1,7 +1,8 @@
 """``bag_summary``: list a bag's topics, counts and duration; export its run to numpy.
 
 Exit codes: 0 ok (also when the reader of the output stops early, as ``| head`` does), 2 the
-bag cannot be read (the message says which file and why).
+bag cannot be read (the message says which file and why), 1 the ``--npz`` file cannot be
+written.
 """
 
 import argparse
@@ -54,7 +55,12 @@ def main(argv: Optional[list[str]] = None) -> int:
     lines += [f'  {t.topic:<{width}}  {t.count:>8}  {t.msgtype}' for t in topics]
     emit('\n'.join(lines))
     if args.npz is not None:
-        export_npz(args.bag, args.npz)
+        try:
+            export_npz(args.bag, args.npz)
+        except OSError as exc:
+            print(f'bag_summary: error: --npz {args.npz}: cannot be written: '
+                  f'{exc.strerror or exc}', file=sys.stderr)
+            return 1
         emit(f'wrote {args.npz}')
     return 0
 

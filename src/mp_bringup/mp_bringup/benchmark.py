@@ -144,16 +144,34 @@ def run_job(job: Job) -> dict:
     return row
 
 
+class ResultsError(ValueError):
+    """A results file that is not one: names the file, the line and why."""
+
+
 def read_rows(path: Path) -> dict[tuple[str, int, str], dict]:
-    """Return the rows of a results file by key (a torn last line is ignored)."""
+    """Return the rows of a results file by key (a torn line is ignored).
+
+    Raises:
+        ResultsError: the file is not UTF-8 text, or a line is JSON but not a row.
+
+    """
     rows = {}
-    if path.is_file():
-        for line in path.read_text().splitlines():
-            try:
-                row = json.loads(line)
-            except json.JSONDecodeError:
-                continue  # the line being written when a sweep was killed
-            rows[(row['suite'], row['seed'], row['strategy'])] = row
+    if not path.is_file():
+        return rows
+    try:
+        text = path.read_text('utf-8')
+    except UnicodeDecodeError as exc:
+        raise ResultsError(f'{path}: not a results file (not UTF-8 text, byte {exc.start})') \
+            from None
+    for number, line in enumerate(text.splitlines(), 1):
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue  # the line being written when a sweep was killed
+        if not isinstance(row, dict) or not all(k in row for k in ('suite', 'seed', 'strategy')):
+            raise ResultsError(f'{path}:{number}: not a row of mission_benchmark (a JSON object '
+                               "with 'suite', 'seed' and 'strategy')")
+        rows[(row['suite'], row['seed'], row['strategy'])] = row
     return rows
 
 
@@ -270,6 +288,36 @@ def main(argv: Optional[list[str]] = None) -> int:
     scenarios = QUICK_SCENARIOS if args.quick and args.scenarios is None else args.scenarios
     if scenarios is not None and scenarios < 1:
         parser.error('--scenarios must be at least 1')
+    if args.workers is not None and args.workers < 1:
+        parser.error('--workers must be at least 1')
+    problem = _results_problem(args.results, args.report_only)
+    if problem:
+        parser.error(problem)
+    try:
+        return _run(args, suites, strategies, scenarios)
+    except ResultsError as exc:
+        print(f'mission_benchmark: error: {exc}', file=sys.stderr)
+        return 2
+    except OSError as exc:  # a full disk, a folder gone while it runs
+        where = f'{exc.filename}: ' if exc.filename else ''
+        print(f'mission_benchmark: error: {where}{exc.strerror or exc}', file=sys.stderr)
+        return 1
+
+
+def _results_problem(results: Path, report_only: bool) -> str:
+    """Return why ``--results`` cannot serve, '' if it can."""
+    if results.is_dir():
+        return f'--results {results} is a folder, not a file'
+    parent = next((p for p in results.parents if p.exists()), None)
+    if parent is not None and not parent.is_dir():
+        return f'--results {results}: {parent} is a file, not a folder'
+    if report_only and not results.is_file():
+        return f'--results {results}: no such file (--report-only reads its rows)'
+    return ''
+
+
+def _run(args: argparse.Namespace, suites: list[str], strategies: list[str],
+         scenarios: Optional[int]) -> int:
 
     from mp_bringup import benchmark_report as report
 
@@ -292,7 +340,12 @@ def main(argv: Optional[list[str]] = None) -> int:
     if args.dask is not None:
         from distributed import Client, LocalCluster
 
-        client = Client(LocalCluster() if args.dask == 'local' else args.dask)
+        try:
+            client = Client(LocalCluster() if args.dask == 'local' else args.dask)
+        except (OSError, TimeoutError) as exc:
+            print(f'mission_benchmark: error: --dask {args.dask}: no scheduler there '
+                  f'({exc.__class__.__name__})', file=sys.stderr)
+            return 2
         executor = client.get_executor()
     elif args.workers is not None:
         executor = ProcessPoolExecutor(max_workers=args.workers)
@@ -327,6 +380,10 @@ def _report(report: Any, rows: list[dict], info: dict, args: argparse.Namespace)
     text = report.tables(rows, info)
     print(text)
     if args.readme is not None:
+        if not rows:
+            print(f'mission_benchmark: error: no rows of these jobs in {args.results}: '
+                  f'nothing to write into {args.readme}', file=sys.stderr)
+            return 1
         figures = report.figures(rows, args.figures)
         report.write_readme(args.readme, text, figures)
         print(f'wrote {args.readme} and {", ".join(str(f) for f in figures)}')

@@ -771,7 +771,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--sim-only', action='store_true',
                         help='run the simulator (and recorder) alone: the robots stand still')
     parser.add_argument('--time-limit', type=float, default=None,
-                        help='wall seconds after which the run is stopped as failed')
+                        help='wall seconds (> 0) after which the run is stopped as failed '
+                        '(exit 1), in process too')
     parser.add_argument('--nodes', default=None, metavar='NODE[,NODE...]',
                         help='start only these nodes, the part of the run on this host '
                         '(recorder, sim, tracker, planner, pursuit = every pursuit, or '

@@ -38,8 +38,9 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rosbags.interfaces import Qos
 from std_msgs.msg import Header
 
-from mp_bringup.bag import BagWriter, CHUNK_SECONDS, offered_qos
+from mp_bringup.bag import BagWriter, CHUNK_SECONDS, offered_qos, STORAGES
 from mp_msgs_py import names, qos
+from mp_msgs_py.config import ConfigError
 from mp_msgs_py.nodes import float_range, keep_clock, run, when_stuck
 from mp_msgs_py.qos import contract_profile
 
@@ -91,9 +92,21 @@ class RecorderNode(Node):
             floating_point_range=float_range(0.01, 10.0),
             read_only=True))
         exclude = self.get_parameter('exclude').value
-        self._exclude = re.compile(exclude) if exclude else None
-        self.bag = BagWriter(Path(self.get_parameter('output').value),
-                             self.get_parameter('storage').value)
+        try:
+            self._exclude = re.compile(exclude) if exclude else None
+        except re.error as exc:
+            raise ConfigError('exclude', f'{exclude!r} is not a regular expression: {exc}') \
+                from None
+        storage = self.get_parameter('storage').value
+        if storage not in STORAGES:
+            raise ConfigError('storage', f'must be one of {", ".join(STORAGES)}, got '
+                              f'{storage!r}')
+        output = Path(self.get_parameter('output').value)
+        try:
+            self.bag = BagWriter(output, storage)
+        except OSError as exc:  # it exists, it is under a file, the folder is not writable
+            raise ConfigError('output', str(exc) if exc.filename is None else
+                              f'{output}: {exc.strerror}') from None
         self._subs: dict[str, object] = {}
         self._skipped: set[str] = set()
         # How far the bag has got, for a sim that must not run ahead of it.

@@ -27,7 +27,7 @@ from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from mp_msgs_py import conversions as cv, names, qos
-from mp_msgs_py.config import param, StageConfig
+from mp_msgs_py.config import ConfigError, param, StageConfig
 from mp_msgs_py.lockstep import StepMaster
 from mp_msgs_py.markers import robots_markers, world_markers
 from mp_msgs_py.nodes import ConfigurationError, run
@@ -104,6 +104,11 @@ class SimNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         stage_config = declare_config(self, SimConfig, self._on_stage_config)
         self.cfg = declare_config(self, SimNodeConfig, self._on_node_config)
+        if self.cfg.status_file:  # refused now, not after the whole run
+            folder = Path(self.cfg.status_file).absolute().parent
+            if not (folder.is_dir() and os.access(folder, os.W_OK | os.X_OK)):
+                raise ConfigError('status_file', f'{folder} is not a folder this node can '
+                                  'write in')
 
         scenario = load_scenario(self.get_parameter('scenario').value)
         self.ports = SimPorts(scenario, stage_config)
