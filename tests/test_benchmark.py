@@ -184,3 +184,16 @@ def test_a_results_file_or_option_that_cannot_work_is_a_clear_error(tmp_path, ca
     err = capsys.readouterr().err
     assert err.splitlines()[-1].endswith(message) and 'Traceback' not in err, err
     assert not (tmp_path / 'placements.json').exists()
+
+
+def test_a_readme_with_no_rows_to_write_is_refused(tmp_path, capsys):
+    from mp_bringup.benchmark import main
+    results, readme = tmp_path / 'r.jsonl', tmp_path / 'README.md'
+    results.write_text('')
+    readme.write_text('untouched\n')
+    assert main(['--quick', '--report-only', '--results', str(results), '--readme',
+                 str(readme), '--figures', str(tmp_path / 'fig')]) == 1
+    assert capsys.readouterr().err.splitlines()[-1] == (
+        f'mission_benchmark: error: no rows of these jobs in {results}: nothing to write into '
+        f'{readme}')
+    assert readme.read_text() == 'untouched\n' and not (tmp_path / 'fig').exists()

@@ -13,21 +13,35 @@ from mp_bringup.launcher import main, RUN_MARKER
 from mp_msgs_py.scenario import scenario_path
 
 
+def exit_code(args: list[str]) -> int:
+    """Return main's exit code, also when argparse exits (a value of the wrong kind)."""
+    try:
+        return main(args)
+    except SystemExit as stop:
+        return stop.code
+
+
 @pytest.mark.parametrize('args, message', [
-    (['--time-limit', 'nan'], '--time-limit must be a number of seconds > 0, got nan'),
+    (['--time-limit', 'nan'], "argument --time-limit: 'nan' is not a finite number"),
+    (['--time-limit', 'inf', '--in-process'], "'inf' is not a finite number"),
+    (['--real-time-factor', 'nan'], "argument --real-time-factor: 'nan' is not a finite"),
+    (['--respawn-delay', 'inf'], "argument --respawn-delay: 'inf' is not a finite number"),
     (['--time-limit', '-5'], '--time-limit must be a number of seconds > 0, got -5'),
     (['--time-limit', '0'], '--time-limit must be a number of seconds > 0, got 0'),
-    (['--time-limit', 'inf', '--in-process'], 'got inf'),
+    (['--output', '{tmp}/afile/run'], 'cannot make the run folder: Not a directory'),
     (['--in-process', '--sim-only'], '--sim-only runs the sim node alone'),
     (['--in-process', '--no-record'], '--no-record drops the bag'),
     (['--in-process', '--respawn', 'planner'], '--in-process has none'),
 ])
 def test_options_that_cannot_work_are_one_line_and_exit_2(tmp_path, capsys, args, message):
     out = tmp_path / 'out'
-    assert main(['--output', str(out), *args]) == 2
+    (tmp_path / 'afile').write_text('')
+    assert exit_code(['--output', str(out), *(a.format(tmp=tmp_path) for a in args)]) == 2
     err = capsys.readouterr().err
-    assert err.count('\n') == 1 and message in err, err
-    assert not out.exists()
+    # argparse's own errors come after its usage lines: the last line says why.
+    assert err.splitlines()[-1].startswith('marco_polo: error: ') and message in \
+        err.splitlines()[-1], err
+    assert 'Traceback' not in err and not out.exists()
 
 
 @pytest.mark.parametrize('in_process', [True, False])
@@ -60,3 +74,24 @@ def test_an_in_process_run_past_its_time_limit_stops_as_failed(tmp_path):
     assert 'run failed (exit 1)' in done.stdout and 'Traceback' not in done.stderr
     assert not (out / 'summary.json').exists()
     assert not Path(out / 'run.png').exists()
+
+
+def test_a_report_that_cannot_be_written_is_one_line_and_exit_1(tmp_path, capsys,
+                                                                 monkeypatch):
+    """A full disk, as a tmpfs of 60 KiB gave: the error names the folder and the reason."""
+    import errno
+
+    from mp_bringup import report_ahead
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, 'No space left on device', str(tmp_path / 'out' / 'x'))
+
+    monkeypatch.setattr(report_ahead, '_write_report', full)
+    sc = tmp_path / 'short.yaml'
+    sc.write_text(scenario_path('paper').read_text().replace('duration: 120.0', 'duration: 2.0'))
+    assert 'duration: 2.0' in sc.read_text()
+    assert main(['--in-process', '--no-animation', '--scenario', str(sc), '--output',
+                 str(tmp_path / 'out')]) == 1
+    err = capsys.readouterr().err
+    assert err.splitlines() == [f'marco_polo: error: the report cannot be written to '
+                                f'{tmp_path}/out: No space left on device ({tmp_path}/out/x)']

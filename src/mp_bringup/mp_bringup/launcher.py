@@ -694,7 +694,7 @@ def repair_if_needed(bag: Path, code: Optional[int], out: IO[str]) -> None:
 
 def _refused_options(args: argparse.Namespace) -> str:
     """Return why these options cannot go together, '' if they can."""
-    if args.time_limit is not None and not (0.0 < args.time_limit < math.inf):
+    if args.time_limit is not None and not args.time_limit > 0.0:
         return f'--time-limit must be a number of seconds > 0, got {args.time_limit:g}'
     if args.in_process:
         for given, option, why in (
@@ -709,6 +709,23 @@ def _refused_options(args: argparse.Namespace) -> str:
             if given:
                 return f'{option} {why}'
     return ''
+
+
+def _os_reason(exc: OSError) -> str:
+    """Return an OSError's reason and the file it names, without its errno."""
+    reason = exc.strerror or str(exc)
+    return f'{reason} ({exc.filename})' if exc.filename else reason
+
+
+def _seconds(text: str) -> float:
+    """Return a finite number (an argparse type: 'nan' or 'inf' is no time, no factor)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f'{text!r} is not a finite number')
+    return value
 
 
 def _inside(path: Path, folder: Path) -> bool:
@@ -749,7 +766,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help='scenario file, or a shipped scenario name (default: %(default)s)')
     parser.add_argument('--output', type=Path, default=None,
                         help='run folder (default: output/<scenario name>)')
-    parser.add_argument('--real-time-factor', type=float, default=None,
+    parser.add_argument('--real-time-factor', type=_seconds, default=None,
                         help='sim seconds per wall second, 0 = as fast as the lockstep chain '
                         "goes (default: the sim node's, 0); 1 to watch it live (the same as "
                         '-p sim.real_time_factor=1)')
@@ -770,7 +787,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help='do not write run.gif (it takes about 15 s)')
     parser.add_argument('--sim-only', action='store_true',
                         help='run the simulator (and recorder) alone: the robots stand still')
-    parser.add_argument('--time-limit', type=float, default=None,
+    parser.add_argument('--time-limit', type=_seconds, default=None,
                         help='wall seconds (> 0) after which the run is stopped as failed '
                         '(exit 1), in process too')
     parser.add_argument('--nodes', default=None, metavar='NODE[,NODE...]',
@@ -782,7 +799,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help='restart these nodes when they die before the run ends '
                         '(planner, pursuit = every pursuit, or pursuit_<i>); the run then '
                         'ends degraded (exit 3), the restarts reported')
-    parser.add_argument('--respawn-delay', type=float, default=1.0, metavar='S',
+    parser.add_argument('--respawn-delay', type=_seconds, default=1.0, metavar='S',
                         help='wall seconds before a restart (default: %(default)s)')
     parser.add_argument('--respawn-limit', type=int, default=3, metavar='N',
                         help='restarts of each node at most (default: %(default)s)')
@@ -840,8 +857,12 @@ def main(argv: Optional[list[str]] = None) -> int:
         return 2
     try:
         prepare_output(output)
-    except (FileExistsError, OSError) as exc:
+    except FileExistsError as exc:
         print(f'marco_polo: error: {exc}', file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f'marco_polo: error: --output {output}: cannot make the run folder: '
+              f'{_os_reason(exc)}', file=sys.stderr)
         return 2
     if args.in_process:
         from mp_bringup.report_ahead import ReportAhead
@@ -859,6 +880,10 @@ def main(argv: Optional[list[str]] = None) -> int:
                 print(f'marco_polo: the run took longer than {args.time_limit:g} s, stopped '
                       f'at {exc.t:g} s simulated')
                 print('marco_polo: run failed (exit 1)')
+                return 1
+            except OSError as exc:  # a full disk, the folder removed under the run
+                print(f'marco_polo: error: the report cannot be written to {output}: '
+                      f'{_os_reason(exc)}', file=sys.stderr)
                 return 1
         print(report.text)
         print('marco_polo: run completed (exit 0)')
@@ -878,6 +903,10 @@ def main(argv: Optional[list[str]] = None) -> int:
             except KeyboardInterrupt:  # the worker is killed as the block ends
                 print('marco_polo: interrupted (exit 130)')
                 return 130
+            except OSError as exc:
+                print(f'marco_polo: error: the report cannot be written to {output}: '
+                      f'{_os_reason(exc)} (the bag is complete)', file=sys.stderr)
+                return 1
             print(report.text)
     outcome = {0: 'run completed', DEGRADED: 'run degraded',
                130: 'run interrupted'}.get(status, 'run failed')
