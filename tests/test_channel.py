@@ -62,7 +62,7 @@ def test_channel_is_the_brute_force_maximum(case):
     gain[start] = 0.0
     expected, _ = brute_force(g, start, start_xy, gain, observe, weights)
     got = best_channel(g, start, start_xy, gain, observe, weights)
-    assert got.reward == pytest.approx(expected, abs=1e-9)
+    assert got.reward == pytest.approx(expected, abs=1e-9) and got.exact
     # The channel is a simple path of the graph and its reward is what it claims.
     assert len(set(got.cells)) == len(got.cells) and got.cells[0] == start
     assert all(g.has_edge(a, b) for a, b in zip(got.cells, got.cells[1:]))
@@ -94,6 +94,45 @@ def test_past_the_credited_tracks_a_channel_still_claims_what_it_passes(case, tr
     expected, _ = brute_force(g, 0, start_xy, gain, first, weights)
     assert channel_reward(g, got.cells, start_xy, gain, first, weights) == pytest.approx(
         expected, abs=1e-9)
+
+
+@given(small_graphs(), st.integers(1, 4))
+@settings(max_examples=300, deadline=None)
+def test_a_search_cut_short_returns_a_channel_no_better_than_the_maximum(case, budget):
+    """Past its expansions the search gives the best found: a true channel, its reward.
+
+    When it says it is exact, it is the brute-force maximum (the budget did not bind).
+    """
+    g, observe, gain, weights, start_xy = case
+    gain = dict(gain)
+    gain[0] = 0.0
+    expected, _ = brute_force(g, 0, start_xy, gain, observe, weights)
+    got = best_channel(g, 0, start_xy, gain, observe, weights, max_expansions=budget)
+    assert len(set(got.cells)) == len(got.cells) and got.cells[0] == 0
+    assert all(g.has_edge(a, b) for a, b in zip(got.cells, got.cells[1:]))
+    assert channel_reward(g, got.cells, start_xy, gain, observe, weights) == pytest.approx(
+        got.reward, abs=1e-9)
+    assert got.reward <= expected + 1e-9
+    if got.exact:
+        assert got.reward == pytest.approx(expected, abs=1e-9)
+
+
+def test_a_search_past_its_expansions_says_so():
+    """A ladder of cells holding one track each: many simple paths tie on the bound."""
+    g = nx.grid_2d_graph(4, 6)
+    g = nx.convert_node_labels_to_integers(g, ordering='sorted')
+    rng = np.random.default_rng(3)
+    for c in g.nodes:
+        g.nodes[c]['centroid'] = (c // 6 + rng.uniform(-0.1, 0.1), c % 6 + rng.uniform(-0.1, 0.1))
+    observe = {c: frozenset([c % 8]) if c % 3 == 2 else frozenset() for c in g.nodes}
+    gain = dict.fromkeys(g.nodes, 0.0)
+    weights = Weights(1.0, 0.0, 0.05)
+    full = best_channel(g, 0, (0.0, 0.0), gain, observe, weights)
+    cut = best_channel(g, 0, (0.0, 0.0), gain, observe, weights, max_expansions=5)
+    assert full.exact and not cut.exact
+    assert cut.reward <= full.reward
+    assert channel_reward(g, cut.cells, (0.0, 0.0), gain, observe, weights) == pytest.approx(
+        cut.reward, abs=1e-9)
 
 
 def test_nine_tracks_in_one_cell_are_all_credited():

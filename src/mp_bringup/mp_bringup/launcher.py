@@ -46,7 +46,7 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Any, Callable, Collection, IO, Mapping, Optional, Sequence
+from typing import Any, Collection, IO, Mapping, Optional, Sequence
 
 import yaml
 
@@ -745,16 +745,32 @@ class _TimeLimitError(Exception):
         self.t = t
 
 
-def _wall_limit(limit: Optional[float]) -> Optional[Callable[[float], None]]:
-    """Return an ``on_step`` that stops an in-process run after ``limit`` wall seconds."""
-    if limit is None:
-        return None
-    deadline = time.monotonic() + limit
+@contextlib.contextmanager
+def _in_process_steps(limit: Optional[float], duration: float, show: bool):
+    """Yield the ``on_step`` of an in-process run: its ``limit`` (wall seconds) and its bar.
 
-    def check(t: float) -> None:
-        if time.monotonic() > deadline:
+    The bar (``show``: a terminal) goes to stderr, as the benchmark's does: a long scenario
+    otherwise runs for minutes without a word.
+    """
+    deadline = None if limit is None else time.monotonic() + limit
+    bar = None
+    if show:
+        from tqdm import tqdm
+        bar = tqdm(total=round(duration, 3), unit='sim s', file=sys.stderr, leave=False,
+                   desc='in-process run', bar_format='{desc}: {percentage:3.0f}%|{bar}| '
+                   '{n:.1f}/{total:g} sim s [{elapsed}<{remaining}]', mininterval=0.5)
+
+    def on_step(t: float) -> None:
+        if deadline is not None and time.monotonic() > deadline:
             raise _TimeLimitError(t)
-    return check
+        if bar is not None and t - bar.n >= 1.0:
+            bar.update(t - bar.n)
+
+    try:
+        yield on_step if (deadline is not None or bar is not None) else None
+    finally:
+        if bar is not None:
+            bar.close()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -870,8 +886,9 @@ def main(argv: Optional[list[str]] = None) -> int:
         print(f'marco_polo: {scenario.name}: in-process runner -> {output}')
         with ReportAhead() as reporter:  # imports the plotting alongside the run
             try:
-                run_data = run_in_process(scenario, stage_configs(params),
-                                          on_step=_wall_limit(args.time_limit))
+                with _in_process_steps(args.time_limit, scenario.duration,
+                                       sys.stderr.isatty()) as on_step:
+                    run_data = run_in_process(scenario, stage_configs(params), on_step=on_step)
                 report = reporter.write(scenario, run_data, output, args.animation)
             except KeyboardInterrupt:
                 print('marco_polo: interrupted (exit 130)')

@@ -14,9 +14,11 @@ path is the exact optimum of the relaxation in which cells may be revisited, com
 for every (cell, credited set) state as a shortest path over the reversed product graph
 (edge costs ``w3 d >= 0``; :func:`_bounds`: numpy rounds over all states, the values of a
 multi-source Dijkstra to the bit). The search stops when no open path's bound exceeds the
-best reward found, which is then the maximum.
+best reward found, which is then the maximum, or after :data:`MAX_EXPANSIONS` paths expanded
+(then the best found, not proven the maximum).
 """
 
+import dataclasses
 from dataclasses import dataclass
 import heapq
 import itertools
@@ -39,6 +41,14 @@ Graph = Union['nx.Graph', 'CellLinks']
 MAX_CREDITED_TRACKS = 8
 """Tracks the search credits (the product graph has 2^m layers): with more, the first ones
 by id; a channel that passes any other is credited for it too (:func:`best_channel`)."""
+MAX_EXPANSIONS = 10_000
+"""Partial paths the search expands at most: past them it returns the best channel found.
+
+Simple paths are exponentially many and the bound (revisits allowed) is loose when many
+tracks lie apart on a large map: a random-arrival scenario of 13 tracks on 808 cells took
+6.7 million expansions (155 s) for one channel, the planner stuck in it. The default and
+paper scenarios expand at most 7, the second-worst case of that run 4 038 (0.15 s). A count,
+not a time: the same channel in process and in the nodes, on any machine."""
 
 
 @dataclass(frozen=True)
@@ -58,6 +68,8 @@ class Channel:
     credited: frozenset
     length: float
     reward: float
+    exact: bool = True
+    """Whether the search proved it the maximum (False: it stopped at MAX_EXPANSIONS)."""
 
 
 def _distance(a: Sequence[float], b: Sequence[float]) -> float:
@@ -252,13 +264,15 @@ def _bounds(cells: list, nbrs: Mapping[int, list], mask: Mapping[int, int],
 
 def best_channel(graph: Graph, start: int, start_xy: Sequence[float],
                  gain: Mapping[int, float], observe: Mapping[int, frozenset],
-                 weights: Weights, prepared: CellGraph | None = None) -> Channel:
+                 weights: Weights, prepared: CellGraph | None = None,
+                 max_expansions: int = MAX_EXPANSIONS) -> Channel:
     """Return the simple path from ``start`` of maximum reward (see the module doc).
 
     ``prepared`` is :func:`cell_graph` of ``graph``, for callers that search it often. With
     more than :data:`MAX_CREDITED_TRACKS` tracks observed, the path is the best for the first
     ones' credit (by id); every other track it passes is credited too, so its reward is
-    still :func:`channel_reward` of its cells.
+    still :func:`channel_reward` of its cells. Past ``max_expansions`` partial paths
+    expanded, the best channel found so far is returned, with ``exact`` False.
     """
     if weights.w3 < 0.0:
         raise ValueError(f'w3 must be >= 0 (the bounds need arc costs >= 0), got {weights.w3}')
@@ -305,9 +319,14 @@ def best_channel(graph: Graph, start: int, start_xy: Sequence[float],
     best = Channel((start,), frozenset(), 0.0, w2 * g[start])
     tie = itertools.count()
     open_paths = [(row[start][0], 0, next(tie), (start,), 0, 0.0)]
+    expanded = 0
     while open_paths:
         neg_bound, _, _, path, m, length = heapq.heappop(open_paths)
         if -neg_bound <= best.reward + 1e-12:
+            break
+        expanded += 1
+        if expanded > max_expansions:
+            best = dataclasses.replace(best, exact=False)
             break
         last = path[-1]
         for n, d in (from_start if last == start else arcs[last]):
@@ -328,7 +347,7 @@ def best_channel(graph: Graph, start: int, start_xy: Sequence[float],
         passed = set().union(*(observe.get(c, ()) for c in best.cells[1:])) - set(tracks)
         if passed:
             best = Channel(best.cells, best.credited | passed, best.length,
-                           best.reward + w1 * len(passed))
+                           best.reward + w1 * len(passed), best.exact)
     return best
 
 

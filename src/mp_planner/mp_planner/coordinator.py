@@ -27,7 +27,7 @@ from mp_planner.assignment import (
     PursuerInfo,
     seen_by,
 )
-from mp_planner.channel import Weights
+from mp_planner.channel import MAX_EXPANSIONS, Weights
 from mp_planner.cspace import planning_free_space
 from mp_planner.decomposition import Decomposition
 from mp_planner.patrol import Patrol
@@ -204,6 +204,10 @@ class Coordinator:
                 self._weights, seen_by(free, current),
                 {i: tid for i, (tid, _) in self._observing.items()}, self.cells) \
                 if free and strategy == 'paper' else {}
+        cut = [f'pursuer_{i}' for i, plan in sorted(plans.items()) if not plan.channel.exact]
+        if cut:
+            out.notes.append(f'{", ".join(cut)}: channel search stopped at {MAX_EXPANSIONS} '
+                             'paths expanded: the best channel found, not proven the maximum')
         for i, plan in plans.items():
             if plan.channel.credited and i not in self._observing:
                 tid = min(plan.channel.credited)
