@@ -1,6 +1,9 @@
 """The node executables on bad input: one line on stderr naming what and why, exit code 2."""
 
+import os
+import signal
 import subprocess
+import time
 
 from conftest import BIN, subprocess_env
 import pytest
@@ -111,3 +114,33 @@ def test_a_file_or_choice_that_cannot_work_is_refused_at_start(exe, args, expect
     proc = run_node(exe, args, tmp_path, ros_domain, cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.splitlines() == [expected.format(tmp=tmp_path)]
+
+
+@pytest.mark.parametrize('exe', ['tracker', 'planner'])
+def test_a_stage_on_the_wall_clock_runs_idle_and_stops_on_sigterm(exe, tmp_path, ros_domain):
+    """Started alone (use_sim_time false), as ``ros2 run`` does: idle, and it stops.
+
+    Its cadence starts at the epoch's seconds: the tracker stepped through every instant
+    since 1970 (100 % CPU, deaf to SIGTERM until killed).
+    """
+    proc = subprocess.Popen([str(BIN / exe)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, env=subprocess_env(ros_domain, tmp_path))
+    try:
+        time.sleep(3.0)  # started, and its timer has fired some times
+        assert proc.poll() is None, proc.stdout.read()
+        cpu = _cpu_seconds(proc.pid)
+        time.sleep(2.0)
+        busy = _cpu_seconds(proc.pid) - cpu
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=15)
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+    assert proc.returncode == 0, out
+    assert busy < 1.0, f'{exe} used {busy:.2f} s of CPU in 2 s idle'
+
+
+def _cpu_seconds(pid: int) -> float:
+    """Return the user + system CPU time of process ``pid`` (Linux /proc)."""
+    fields = open(f'/proc/{pid}/stat').read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')

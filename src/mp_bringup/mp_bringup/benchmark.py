@@ -163,15 +163,19 @@ def read_rows(path: Path) -> dict[tuple[str, int, str], dict]:
     except UnicodeDecodeError as exc:
         raise ResultsError(f'{path}: not a results file (not UTF-8 text, byte {exc.start})') \
             from None
+    torn = []
     for number, line in enumerate(text.splitlines(), 1):
         try:
             row = json.loads(line)
         except json.JSONDecodeError:
-            continue  # the line being written when a sweep was killed
+            torn.append(number)  # the line being written when a sweep was killed
+            continue
         if not isinstance(row, dict) or not all(k in row for k in ('suite', 'seed', 'strategy')):
             raise ResultsError(f'{path}:{number}: not a row of mission_benchmark (a JSON object '
                                "with 'suite', 'seed' and 'strategy')")
         rows[(row['suite'], row['seed'], row['strategy'])] = row
+    if not rows and len(torn) > 1:  # one kill tears one line: this is another kind of file
+        raise ResultsError(f'{path}:{torn[0]}: not a results file (no line of it is JSON)')
     return rows
 
 
