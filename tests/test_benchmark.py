@@ -169,8 +169,11 @@ def test_a_capture_counts_as_pursued_only_after_a_pursuit_of_that_target():
      "r.jsonl:1: not a row of mission_benchmark (a JSON object with 'suite', 'seed' and "
      "'strategy')"),
     (['--report-only', '--results', '{tmp}/r.jsonl'], b'name: paper\nstrategy: catch\n',
-     'r.jsonl:1: not a results file (no line of it is JSON)'),
-], ids=['workers', 'under-a-file', 'a-folder', 'missing', 'not-utf8', 'not-a-row', 'yaml'])
+     'r.jsonl:1: not a results file (a line that is not JSON)'),
+    (['--report-only', '--results', '{tmp}/r.jsonl'], b'hello: world\n',
+     'r.jsonl:1: not a results file (a line that is not JSON)'),
+], ids=['workers', 'under-a-file', 'a-folder', 'missing', 'not-utf8', 'not-a-row', 'yaml',
+        'one-line'])
 def test_a_results_file_or_option_that_cannot_work_is_a_clear_error(tmp_path, capsys, args,
                                                                     content, message):
     """Refused before any scenario is placed or run: exit 2, the last stderr line says why."""

@@ -113,6 +113,11 @@ def test_a_search_cut_short_returns_a_channel_no_better_than_the_maximum(case, b
     assert channel_reward(g, got.cells, start_xy, gain, observe, weights) == pytest.approx(
         got.reward, abs=1e-9)
     assert got.reward <= expected + 1e-9
+    # Its first expansion scores every one-cell channel: the best of them (or staying,
+    # reward 0) is a floor that a search returning too little would miss.
+    floor = max([0.0, *(channel_reward(g, [0, n], start_xy, gain, observe, weights)
+                        for n in g.neighbors(0))])
+    assert got.reward >= floor - 1e-9
     if got.exact:
         assert got.reward == pytest.approx(expected, abs=1e-9)
 

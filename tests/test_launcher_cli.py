@@ -32,6 +32,12 @@ def exit_code(args: list[str]) -> int:
     (['--in-process', '--sim-only'], '--sim-only runs the sim node alone'),
     (['--in-process', '--no-record'], '--no-record drops the bag'),
     (['--in-process', '--respawn', 'planner'], '--in-process has none'),
+    (['--in-process', '--no-lockstep'], '--no-lockstep lets the nodes run free'),
+    (['--in-process', '--real-time-factor', '1'], '--real-time-factor paces the sim node'),
+    (['--in-process', '-p', 'sim.marker_rate=2.0'],
+     '-p sim.marker_rate is a parameter of the node, not of its stage'),
+    (['--in-process', '-p', 'tracker.arrival_settle=0.01'],
+     '-p tracker.arrival_settle is a parameter of the node'),
 ])
 def test_options_that_cannot_work_are_one_line_and_exit_2(tmp_path, capsys, args, message):
     out = tmp_path / 'out'
@@ -45,19 +51,41 @@ def test_options_that_cannot_work_are_one_line_and_exit_2(tmp_path, capsys, args
 
 
 @pytest.mark.parametrize('in_process', [True, False])
-def test_a_scenario_inside_the_folder_a_run_replaces_is_kept(tmp_path, capsys, in_process):
-    """Re-running into an earlier run's folder would delete the scenario kept there."""
+@pytest.mark.parametrize('how', ['file', 'link', 'relative'])
+def test_a_scenario_inside_the_folder_a_run_replaces_is_kept(tmp_path, capsys, monkeypatch,
+                                                             in_process, how):
+    """Re-running into an earlier run's folder would delete the scenario kept there.
+
+    A link inside it to a file outside counts too: the nodes are given the link.
+    """
+    monkeypatch.chdir(tmp_path)
     out = tmp_path / 'out'
     out.mkdir()
     (out / RUN_MARKER).write_text('written by marco_polo\n')
-    mine = out / 'my.yaml'
     text = scenario_path('paper').read_text()
-    mine.write_text(text)
-    args = ['--scenario', str(mine), '--output', str(out)]
+    mine = out / 'my.yaml'
+    if how == 'link':
+        (tmp_path / 'kept.yaml').write_text(text)
+        mine.symlink_to(tmp_path / 'kept.yaml')
+    else:
+        mine.write_text(text)
+    given = 'out/my.yaml' if how == 'relative' else str(mine)
+    args = ['--scenario', given, '--output', 'out' if how == 'relative' else str(out)]
     assert main([*args, '--in-process'] if in_process else args) == 2
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and 'lies inside --output' in err, err
     assert mine.read_text() == text
+
+
+def test_a_scenario_in_a_folder_that_is_no_run_folder_is_not_called_replaced(tmp_path,
+                                                                              capsys):
+    """The folder is refused as it is (not a run's), not for the scenario in it."""
+    out = tmp_path / 'plain'
+    out.mkdir()
+    (out / 'my.yaml').write_text(scenario_path('paper').read_text())
+    assert main(['--scenario', str(out / 'my.yaml'), '--output', str(out)]) == 2
+    err = capsys.readouterr().err
+    assert 'is not a marco_polo run folder' in err and 'lies inside' not in err, err
 
 
 def test_an_in_process_run_past_its_time_limit_stops_as_failed(tmp_path):
@@ -70,7 +98,9 @@ def test_an_in_process_run_past_its_time_limit_stops_as_failed(tmp_path):
     stopped = [line for line in done.stdout.splitlines() if 'took longer than 0.2 s' in line]
     assert stopped, done.stdout
     t = float(stopped[0].split('stopped at ')[1].split(' s')[0])
-    assert 0.0 <= t < 120.0  # stopped before the scenario's end
+    # Stopped well before the end: 0.2 s at some 100x real time is some 20 s simulated
+    # (90 s would be 450x).
+    assert 0.0 <= t < 90.0
     assert 'run failed (exit 1)' in done.stdout and 'Traceback' not in done.stderr
     assert not (out / 'summary.json').exists()
     assert not Path(out / 'run.png').exists()

@@ -283,7 +283,8 @@ def test_stop_all_signals_every_process_before_it_waits_and_escalates(tmp_path):
 @pytest.mark.ros
 @pytest.mark.parametrize('value', [
     'run #1/paper.yaml', 'a: b/c.yaml', '[x]/c.yaml', '{x}', "it's.yaml", '2024', 'on',
-    'true', 'null', '~', '', '- a', '"q"', 'ünï/ç.yaml', "'", "a ''b''",
+    'true', 'null', '~', '', '- a', '"q"', 'ünï/ç.yaml', "'", "a ''b''", 'a\nb', '\r',
+    'a\tb', 'a\x85b', 'a\x01b', 'a\x7fb', 'a\u2028b', '\\', 'a\\nb', '😀', ' lead ', '#',
 ])
 def test_a_string_parameter_reaches_the_node_as_the_same_string(value, ros_domain):
     """The launcher's ``-p name:=value`` text, which rcl reads as YAML, reads back as itself.

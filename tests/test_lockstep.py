@@ -1,5 +1,6 @@
 """Lockstep plumbing: when a periodic task is due, and the step gate's completeness."""
 
+import math
 import random
 
 from conftest import spin_until
@@ -67,6 +68,29 @@ def test_cadence_jumps_to_the_instant_the_stepping_rule_finds(period, gaps):
         t += gap if gap < 25.0 else round(gap / period) * period - t % period
         for at in (t, t + 1e-9, t - 1e-9):
             assert cadence.due(at) == reference.due(at), (period, at)
+
+
+@given(st.sampled_from([0.01, 0.05, 0.1, 0.3, 1.0 / 3.0, 1.0, 7.0]),
+       st.lists(st.tuples(st.integers(0, 10**5), st.sampled_from([-2e-9, -1e-9, -5e-10, 0.0,
+                                                                   5e-10, 1e-9, 2e-9])),
+                min_size=1, max_size=40))
+@settings(max_examples=300, deadline=None)
+def test_cadence_at_the_grid_products_and_their_tolerance_edges(period, instants):
+    """At n * period (the products it compares with) and a tolerance away, called twice.
+
+    Where the jump's floor rounds off by one, the rule is decided by its correction loops.
+    """
+    cadence, reference = Cadence(period), _Stepping(period)
+    for n, offset in sorted(instants):
+        at = n * period + offset
+        for _ in range(2):
+            assert cadence.due(at) == reference.due(at), (period, n, offset)
+
+
+def test_cadence_refuses_a_time_that_is_not_finite():
+    for t in (math.nan, math.inf):
+        with pytest.raises(ValueError, match='finite'):
+            Cadence(0.1).due(t)
 
 
 def test_cadence_on_a_wall_clock_is_due_at_once_and_then_on_its_grid():

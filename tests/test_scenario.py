@@ -151,12 +151,16 @@ def test_missing_file_lists_shipped_scenarios():
         load_scenario('no_such_scenario')
 
 
-def test_a_named_pipe_is_refused_not_waited_on(tmp_path):
-    """Opening a FIFO blocks until a writer comes: it is refused before it is opened."""
-    fifo = tmp_path / 'fifo.yaml'
-    os.mkfifo(fifo)
-    with pytest.raises(ScenarioError, match='named pipe'):
-        load_scenario(str(fifo))
+@pytest.mark.parametrize('special', ['fifo', '/dev/null', '/dev/tty'])
+def test_what_is_not_a_regular_file_is_refused_not_waited_on(tmp_path, special):
+    """Opening a FIFO blocks until a writer comes, reading a terminal until a line comes."""
+    path = tmp_path / 'fifo.yaml' if special == 'fifo' else Path(special)
+    if special == 'fifo':
+        os.mkfifo(path)
+    elif not path.exists():
+        pytest.skip(f'no {special} here')
+    with pytest.raises(ScenarioError, match='is not a regular file'):
+        load_scenario(str(path))
 
 
 def test_a_bare_name_of_a_file_here_says_how_to_give_it(tmp_path, monkeypatch):

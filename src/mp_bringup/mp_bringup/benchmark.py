@@ -42,6 +42,8 @@ from mp_bringup.suites import (
 from mp_planner.coverage import track_coverage
 
 DEFAULT_RESULTS = Path('output/benchmark/results.jsonl')
+DASK_CONNECT_TIMEOUT = '10s'
+"""How long ``--dask ADDRESS`` tries to reach its scheduler."""
 _COMMIT = ''
 """The commit of this process's code, once looked up (:func:`machine`)."""
 QUICK_SCENARIOS = 4
@@ -163,19 +165,20 @@ def read_rows(path: Path) -> dict[tuple[str, int, str], dict]:
     except UnicodeDecodeError as exc:
         raise ResultsError(f'{path}: not a results file (not UTF-8 text, byte {exc.start})') \
             from None
-    torn = []
     for number, line in enumerate(text.splitlines(), 1):
+        if not line.strip():
+            continue
         try:
             row = json.loads(line)
         except json.JSONDecodeError:
-            torn.append(number)  # the line being written when a sweep was killed
-            continue
+            if line.lstrip().startswith('{'):
+                continue  # the line being written when a sweep was killed
+            raise ResultsError(f'{path}:{number}: not a results file (a line that is not '
+                               'JSON)') from None
         if not isinstance(row, dict) or not all(k in row for k in ('suite', 'seed', 'strategy')):
             raise ResultsError(f'{path}:{number}: not a row of mission_benchmark (a JSON object '
                                "with 'suite', 'seed' and 'strategy')")
         rows[(row['suite'], row['seed'], row['strategy'])] = row
-    if not rows and len(torn) > 1:  # one kill tears one line: this is another kind of file
-        raise ResultsError(f'{path}:{torn[0]}: not a results file (no line of it is JSON)')
     return rows
 
 
@@ -345,10 +348,13 @@ def _run(args: argparse.Namespace, suites: list[str], strategies: list[str],
         from distributed import Client, LocalCluster
 
         try:
-            client = Client(LocalCluster() if args.dask == 'local' else args.dask)
+            client = Client(LocalCluster()) if args.dask == 'local' else Client(
+                args.dask, timeout=DASK_CONNECT_TIMEOUT)
         except (OSError, TimeoutError) as exc:
-            print(f'mission_benchmark: error: --dask {args.dask}: no scheduler there '
-                  f'({exc.__class__.__name__})', file=sys.stderr)
+            what = 'no local cluster' if args.dask == 'local' else 'no scheduler there'
+            print(f'mission_benchmark: error: --dask {args.dask}: {what}: '
+                  f'{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}',
+                  file=sys.stderr)
             return 2
         executor = client.get_executor()
     elif args.workers is not None:

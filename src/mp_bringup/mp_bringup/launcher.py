@@ -236,10 +236,17 @@ def _ros_value(value: object) -> str:
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, str):
-        # Quoted, a string stays the string it is: a path holding ' #', ': ' or '[', or
-        # one that reads as a number or a bool ('2024', 'on'), would not.
-        return "'" + value.replace("'", "''") + "'"
+        # Double-quoted with escapes, a string stays the string it is: plain, a path holding
+        # ' #', ': ' or '[', or one that reads as a number or a bool ('2024', 'on'), would
+        # not; nor would a line break or a control character, in single quotes.
+        return ''.join(f'\\u{ord(c):04x}' if _yaml_escaped(ord(c)) else c
+                       for c in json.dumps(value, ensure_ascii=False))
     return str(value)
+
+
+def _yaml_escaped(code: int) -> bool:
+    """Return whether YAML wants code point ``code`` escaped where JSON leaves it as is."""
+    return 0x7f <= code <= 0x9f or code in (0x2028, 0x2029, 0xfeff, 0xfffe, 0xffff)
 
 
 def installed_executable(package: str, executable: str) -> Optional[str]:
@@ -705,10 +712,21 @@ def _refused_options(args: argparse.Namespace) -> str:
                 (args.sim_only, '--sim-only', 'runs the sim node alone; --in-process steps '
                  'every stage'),
                 (not args.record, '--no-record', 'drops the bag and the report drawn from it; '
-                 '--in-process records no bag and always writes its report')):
+                 '--in-process records no bag and always writes its report'),
+                (not args.lockstep, '--no-lockstep', 'lets the nodes run free; --in-process '
+                 'steps every stage in turn, always'),
+                (args.real_time_factor is not None, '--real-time-factor', 'paces the sim '
+                 'node; --in-process runs as fast as it can')):
             if given:
                 return f'{option} {why}'
     return ''
+
+
+def _node_only(params: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """Return the ``NODE.NAME`` of ``params`` that only a node has (no stage's field)."""
+    from mp_bringup.runner import STAGE_CONFIGS
+    return [f'{node}.{name}' for node, values in params.items() for name in values
+            if name not in STAGE_CONFIGS[node].__dataclass_fields__]
 
 
 def _os_reason(exc: OSError) -> str:
@@ -729,12 +747,18 @@ def _seconds(text: str) -> float:
 
 
 def _inside(path: Path, folder: Path) -> bool:
-    """Return whether ``path`` is ``folder`` or lies under it (links resolved)."""
+    """Return whether ``path`` is ``folder`` or lies under it, as named or links resolved.
+
+    Either way counts: replacing the folder removes a link inside it as well as a file.
+    """
+    def under(p: Path, f: Path) -> bool:
+        return p == f or f in p.parents
+
+    named = under(Path(os.path.abspath(path)), Path(os.path.abspath(folder)))
     try:
-        path, folder = path.resolve(), folder.resolve()
-    except (OSError, RuntimeError):
-        return False
-    return path == folder or folder in path.parents
+        return named or under(path.resolve(), folder.resolve())
+    except (OSError, RuntimeError):  # a loop of links
+        return named
 
 
 class _TimeLimitError(Exception):
@@ -837,6 +861,11 @@ def main(argv: Optional[list[str]] = None) -> int:
     except (ConfigError, ScenarioError) as exc:
         print(f'marco_polo: error: {exc}', file=sys.stderr)
         return 2
+    only = _node_only(params) if args.in_process else []
+    if only:
+        print(f'marco_polo: error: -p {only[0]} is a parameter of the node, not of its stage: '
+              '--in-process has no nodes', file=sys.stderr)
+        return 2
     try:
         output = args.output or default_output(scenario.name)
     except OSError as exc:
@@ -865,8 +894,8 @@ def main(argv: Optional[list[str]] = None) -> int:
         except ValueError as exc:
             print(f'marco_polo: error: {exc}', file=sys.stderr)
             return 2
-    inside = _inside(Path(scenario.source), output)
-    if inside:
+    # Only a run folder is replaced (prepare_output refuses any other).
+    if (output / RUN_MARKER).exists() and _inside(Path(scenario.source), output):
         print(f'marco_polo: error: --scenario {scenario.source} lies inside --output {output}, '
               'which this run replaces: copy it out or choose another --output',
               file=sys.stderr)
@@ -889,7 +918,13 @@ def main(argv: Optional[list[str]] = None) -> int:
                 with _in_process_steps(args.time_limit, scenario.duration,
                                        sys.stderr.isatty()) as on_step:
                     run_data = run_in_process(scenario, stage_configs(params), on_step=on_step)
-                report = reporter.write(scenario, run_data, output, args.animation)
+                try:
+                    report = reporter.write(scenario, run_data, output, args.animation)
+                except OSError as exc:  # a full disk, the folder removed under the run
+                    print(f'marco_polo: error: the report cannot be written to {output}: '
+                          f'{_os_reason(exc)}', file=sys.stderr)
+                    print('marco_polo: run failed (exit 1)')
+                    return 1
             except KeyboardInterrupt:
                 print('marco_polo: interrupted (exit 130)')
                 return 130
@@ -897,10 +932,6 @@ def main(argv: Optional[list[str]] = None) -> int:
                 print(f'marco_polo: the run took longer than {args.time_limit:g} s, stopped '
                       f'at {exc.t:g} s simulated')
                 print('marco_polo: run failed (exit 1)')
-                return 1
-            except OSError as exc:  # a full disk, the folder removed under the run
-                print(f'marco_polo: error: the report cannot be written to {output}: '
-                      f'{_os_reason(exc)}', file=sys.stderr)
                 return 1
         print(report.text)
         print('marco_polo: run completed (exit 0)')
@@ -920,11 +951,12 @@ def main(argv: Optional[list[str]] = None) -> int:
             except KeyboardInterrupt:  # the worker is killed as the block ends
                 print('marco_polo: interrupted (exit 130)')
                 return 130
-            except OSError as exc:
+            except OSError as exc:  # the run itself went as its status says
                 print(f'marco_polo: error: the report cannot be written to {output}: '
-                      f'{_os_reason(exc)} (the bag is complete)', file=sys.stderr)
-                return 1
-            print(report.text)
+                      f'{_os_reason(exc)}', file=sys.stderr)
+                status = status if status == DEGRADED else 1
+            else:
+                print(report.text)
     outcome = {0: 'run completed', DEGRADED: 'run degraded',
                130: 'run interrupted'}.get(status, 'run failed')
     print(f'marco_polo: {outcome} (exit {status})')

@@ -20,6 +20,8 @@ class Cadence:
 
     def due(self, t: float) -> bool:
         """Return whether the task runs at ``t``; if so, schedule the next instant after it."""
+        if not math.isfinite(t):  # no instant is after it (inf) or it compares to none (nan)
+            raise ValueError(f'the time must be finite, got {t}')
         if t < self._count * self.period - self._tolerance:
             return False
         # Skip instants already passed (a late first call, keeping the grid) in one jump: on

@@ -646,12 +646,14 @@ def load_scenario(name_or_path: str) -> Scenario:
     path = scenario_path(name_or_path)
     source = str(path)
     try:
-        # Opening a named pipe waits for a writer, for ever if none comes; and every node
-        # reads the file again, so a pipe's one reading could not serve a run anyway.
+        # A pipe, a terminal (/dev/tty, /dev/stdin) or a device may block the read for
+        # ever; and every node reads the file again, which only a regular file serves.
         mode = path.stat().st_mode
-        if stat.S_ISFIFO(mode) or stat.S_ISSOCK(mode):
-            raise ScenarioError(source, '', 'is a named pipe or socket, not a file (every '
-                                'node of a run reads the scenario file itself)')
+        if stat.S_ISDIR(mode):
+            raise ScenarioError(source, '', 'is a folder, not a scenario file')
+        if not stat.S_ISREG(mode):
+            raise ScenarioError(source, '', 'is not a regular file (a pipe, a terminal or a '
+                                'device): every node of a run reads the scenario file itself')
         with open(path, 'rb') as f:
             data = f.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:

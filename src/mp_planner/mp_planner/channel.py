@@ -46,9 +46,10 @@ MAX_EXPANSIONS = 10_000
 
 Simple paths are exponentially many and the bound (revisits allowed) is loose when many
 tracks lie apart on a large map: a random-arrival scenario of 13 tracks on 808 cells took
-6.7 million expansions (155 s) for one channel, the planner stuck in it. The default and
-paper scenarios expand at most 7, the second-worst case of that run 4 038 (0.15 s). A count,
-not a time: the same channel in process and in the nodes, on any machine."""
+6.7 million expansions (155 s) for one channel, the planner stuck in it. The shipped
+scenarios (paper, paper_open) expand at most 7, the second-worst case of that run 4 038
+(0.15 s). A count, not a time: the same channel in process and in the nodes, on any
+machine."""
 
 
 @dataclass(frozen=True)
