@@ -125,3 +125,25 @@ def test_a_report_that_cannot_be_written_is_one_line_and_exit_1(tmp_path, capsys
     err = capsys.readouterr().err
     assert err.splitlines() == [f'marco_polo: error: the report cannot be written to '
                                 f'{tmp_path}/out: No space left on device ({tmp_path}/out/x)']
+
+
+@pytest.mark.parametrize('status, code, outcome', [(0, 1, 'run failed (exit 1)'),
+                                                   (3, 3, 'run degraded (exit 3)')])
+def test_a_report_from_the_bag_that_cannot_be_written_keeps_the_runs_outcome(
+        tmp_path, capsys, monkeypatch, status, code, outcome):
+    """The nodes' run went as its status says; only the report failed (a full disk)."""
+    import errno
+
+    from mp_bringup import launcher, report_ahead
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, 'No space left on device')
+
+    monkeypatch.setattr(report_ahead, '_write_report', full)
+    monkeypatch.setattr(launcher, 'run', lambda *args, **kwargs: status)  # no nodes started
+    out = tmp_path / 'out'
+    assert main(['--no-animation', '--output', str(out)]) == code
+    captured = capsys.readouterr()
+    assert captured.err.splitlines() == [
+        f'marco_polo: error: the report cannot be written to {out}: No space left on device']
+    assert captured.out.splitlines()[-1] == f'marco_polo: {outcome}'
