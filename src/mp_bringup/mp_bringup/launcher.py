@@ -735,7 +735,7 @@ def _os_reason(exc: OSError) -> str:
     return f'{reason} ({exc.filename})' if exc.filename else reason
 
 
-def _seconds(text: str) -> float:
+def _finite(text: str) -> float:
     """Return a finite number (an argparse type: 'nan' or 'inf' is no time, no factor)."""
     try:
         value = float(text)
@@ -806,7 +806,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help='scenario file, or a shipped scenario name (default: %(default)s)')
     parser.add_argument('--output', type=Path, default=None,
                         help='run folder (default: output/<scenario name>)')
-    parser.add_argument('--real-time-factor', type=_seconds, default=None,
+    parser.add_argument('--real-time-factor', type=_finite, default=None,
                         help='sim seconds per wall second, 0 = as fast as the lockstep chain '
                         "goes (default: the sim node's, 0); 1 to watch it live (the same as "
                         '-p sim.real_time_factor=1)')
@@ -827,7 +827,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help='do not write run.gif (it takes about 15 s)')
     parser.add_argument('--sim-only', action='store_true',
                         help='run the simulator (and recorder) alone: the robots stand still')
-    parser.add_argument('--time-limit', type=_seconds, default=None,
+    parser.add_argument('--time-limit', type=_finite, default=None,
                         help='wall seconds (> 0) after which the run is stopped as failed '
                         '(exit 1), in process too')
     parser.add_argument('--nodes', default=None, metavar='NODE[,NODE...]',
@@ -839,7 +839,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help='restart these nodes when they die before the run ends '
                         '(planner, pursuit = every pursuit, or pursuit_<i>); the run then '
                         'ends degraded (exit 3), the restarts reported')
-    parser.add_argument('--respawn-delay', type=_seconds, default=1.0, metavar='S',
+    parser.add_argument('--respawn-delay', type=_finite, default=1.0, metavar='S',
                         help='wall seconds before a restart (default: %(default)s)')
     parser.add_argument('--respawn-limit', type=int, default=3, metavar='N',
                         help='restarts of each node at most (default: %(default)s)')
