@@ -325,7 +325,7 @@ def _results_problem(results: Path, report_only: bool) -> str:
 
 def _run(args: argparse.Namespace, suites: list[str], strategies: list[str],
          scenarios: Optional[int]) -> int:
-
+    """Sweep the jobs of these suites and strategies (or tabulate them); return the exit."""
     from mp_bringup import benchmark_report as report
 
     started = time.perf_counter()
