@@ -347,8 +347,8 @@ def best_channel(graph: Graph, start: int, start_xy: Sequence[float],
     if len(every) > len(tracks):
         passed = set().union(*(observe.get(c, ()) for c in best.cells[1:])) - set(tracks)
         if passed:
-            best = Channel(best.cells, best.credited | passed, best.length,
-                           best.reward + w1 * len(passed), best.exact)
+            best = dataclasses.replace(best, credited=best.credited | passed,
+                                       reward=best.reward + w1 * len(passed))
     return best
 
 
