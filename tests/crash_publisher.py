@@ -1,9 +1,15 @@
 """The publisher of test_bag_crash, in a process of its own.
 
-Usage: ``crash_publisher.py TOPIC SUBSCRIBERS SECONDS LOG``. Publishes std_msgs/Header at
-200 Hz on TOPIC (stamp: the wall time, frame_id: a count). Once SUBSCRIBERS subscriptions
-are matched it prints ``subscribed <wall time>`` and goes on for SECONDS more; then it writes
-``<count> <wall time>`` for every message sent to LOG and exits.
+Usage: ``crash_publisher.py TOPIC SUBSCRIBERS SECONDS LOG [PREFIX]``. Publishes
+std_msgs/Header at 200 Hz on TOPIC (stamp: the wall time, frame_id: a count). Once
+SUBSCRIBERS subscriptions of nodes named PREFIX... are in the graph and every subscription
+to TOPIC is matched, it prints ``subscribed <wall time>`` and goes on for SECONDS more; then
+it writes ``<count> <wall time>`` for every message sent to LOG and exits.
+
+Why the names: a recorder of another run that shares the domain (a machine's other work)
+subscribes to every topic, this one too; counted, it lets the test start before its own
+recorders are all matched, and the messages they miss are then "lost" (tried: a foreign
+recorder started first made the old count print at once, before ours had started).
 
 Why a process and not a node in pytest's: the recorders it talks to are killed with SIGKILL
 while matched over shared memory, and once (CI, session 10) Fast DDS crashed the pytest
@@ -25,6 +31,7 @@ def main() -> int:
 
     topic, subscribers, seconds, log = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), \
         sys.argv[4]
+    prefix = sys.argv[5] if len(sys.argv) > 5 else ''
     rclpy.init()
     node = Node('crash_publisher')
     pub = node.create_publisher(Header, topic, 100)
@@ -41,9 +48,19 @@ def main() -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     deadline = time.monotonic() + 60.0  # the recorders' start, on a loaded machine
-    while pub.get_subscription_count() < subscribers:
+
+    def ready() -> tuple[int, int, int]:
+        """Return (ours in the graph, all in the graph, matched)."""
+        infos = node.get_subscriptions_info_by_topic(topic)
+        ours = sum(1 for i in infos if i.node_name.startswith(prefix))
+        return ours, len(infos), pub.get_subscription_count()
+
+    while True:
+        ours, every, matched = ready()
+        if ours >= subscribers and matched >= every:
+            break
         if time.monotonic() > deadline:
-            print(f'only {pub.get_subscription_count()} of {subscribers} subscribed',
+            print(f'only {ours} of {subscribers} subscribed ({matched} of {every} matched)',
                   flush=True)
             return 1
         executor.spin_once(timeout_sec=0.01)

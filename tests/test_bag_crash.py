@@ -113,16 +113,19 @@ def test_a_recorder_killed_at_random_moments_leaves_bags_that_repair(ros_domain,
     procs: list[subprocess.Popen] = []
     kills = {}
     try:
-        recorders = [subprocess.Popen([str(BIN / 'recorder'), '--ros-args', '-p',
-                                       f'output:={bag}'], env=env, stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.STDOUT) for bag in bags]
+        # Named apart: the publisher counts these, not another run's recorder (in the domain
+        # by chance) that subscribes to every topic.
+        recorders = [subprocess.Popen([str(BIN / 'recorder'), '--ros-args', '-r',
+                                       f'__node:=crash_recorder_{k}', '-p', f'output:={bag}'],
+                                      env=env, stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.STDOUT) for k, bag in enumerate(bags)]
         procs += recorders
         # It publishes on well past the last kill: how soon this reads its line is not
         # the recorders' loss. Its stderr (DDS's complaints) goes to a file of its own.
         with open(chatter, 'w') as err:
             publisher = subprocess.Popen(
                 [sys.executable, str(PUBLISHER), topic, str(KILLS),
-                 str(at[-1][0] + MARGIN + 5.0), str(log)],
+                 str(at[-1][0] + MARGIN + 5.0), str(log), 'crash_recorder_'],
                 env=env, stdout=subprocess.PIPE, stderr=err, text=True)
         procs.append(publisher)
         lines = []  # bounded: the publisher says so and ends if not all subscribe in 60 s
@@ -169,7 +172,10 @@ def test_a_recorder_killed_at_random_moments_leaves_bags_that_repair(ros_domain,
         want = [n for n, at in sent if subscribed <= at <= t_kill - MARGIN]
         assert seqs == sorted(seqs) and seqs == list(range(seqs[0], seqs[0] + len(seqs))) \
             if seqs else not want, f'kill {k}: a gap or nothing recovered ({want[:3]}...)'
-        assert set(want) <= set(seqs), f'kill {k}: missing messages'
+        missing = sorted(set(want) - set(seqs))
+        assert not missing, (f'kill {k}: {len(missing)} missing, sent ' + ', '.join(
+            f'{t_kill - at:.3f}' for n, at in sent if n in set(missing[:5])) +
+            f' s before the kill; recovered {seqs[:1]}..{seqs[-1:]}')
         newest = max((stamp(m) for t, m in by_rosbags if t == topic), default=subscribed)
         lost.append(t_kill - newest)
         if not seqs:
