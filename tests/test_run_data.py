@@ -61,16 +61,59 @@ def test_a_bag_is_read_as_its_messages_are_though_only_the_topics_held_are_decod
         ['/pursuer_1/odom', '/pursuer_1/plan', '/pursuer_2/detections']
     assert list(messages(tmp_path / 'bag', select=lambda t: False)) == []
     # The plan is not decoded at all; the run's data is what reading every message gives.
-    from rosbags.highlevel import AnyReader
-    decoded = []
-    deserialize = AnyReader.deserialize
-    monkeypatch.setattr(AnyReader, 'deserialize', lambda self, raw, msgtype: (
+    from rosbags.typesys import get_types_from_msg
+    from rosbags.typesys.store import Typestore
+    decoded, parsed = [], []
+    deserialize = Typestore.deserialize_cdr
+    monkeypatch.setattr(Typestore, 'deserialize_cdr', lambda self, raw, msgtype: (
         decoded.append(msgtype), deserialize(self, raw, msgtype))[1])
+    monkeypatch.setattr('mp_bringup.bag.get_types_from_msg', lambda text, name: (
+        parsed.append(name), get_types_from_msg(text, name))[1])
     run, want = load_run(tmp_path / 'bag'), run_from_messages(every)
     assert 'nav_msgs/msg/Path' not in decoded and len(decoded) == len(items) - 1
+    # Nor its definition parsed, and each one read parsed once (two odometry topics here).
+    assert parsed.count('nav_msgs/msg/Odometry') == 1 and 'nav_msgs/msg/Path' not in parsed
     assert run.pursuers[1].tolist() == want.pursuers[1].tolist()
     assert run.targets[4].tolist() == want.targets[4].tolist()
     assert run.detections.tolist() == want.detections.tolist()
     assert (run.captures, run.exits, run.collisions, run.confirmed, run.modes) == (
         want.captures, want.exits, want.collisions, want.confirmed, want.modes)
     assert run.end_time == want.end_time == 2.0
+
+
+def _odometry_connection(msgdef, digest: str):
+    from rosbags.interfaces import Connection, ConnectionExtRosbag2
+    return Connection(1, '/pursuer_0/odom', 'nav_msgs/msg/Odometry', msgdef, digest, 1,
+                      ConnectionExtRosbag2('cdr', []), None)
+
+
+def test_a_type_no_definition_gives_is_read_as_jazzy_s():
+    from rclpy.serialization import serialize_message
+    from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat
+
+    from mp_bringup.bag import type_store
+    none = MessageDefinition(MessageDefinitionFormat.NONE, '')
+    store = type_store([_odometry_connection(none, '')], 'bag')
+    msg = store.deserialize_cdr(serialize_message(ODOM), 'nav_msgs/msg/Odometry')
+    assert cv.state_from_odometry(msg) == cv.state_from_odometry(ODOM)
+
+
+def test_a_definition_that_does_not_hash_to_its_connection_s_type_hash_is_refused(tmp_path):
+    from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat
+
+    from mp_bringup.bag import BagWriter, type_store
+    writer = BagWriter(tmp_path / 'bag')  # what the recorder writes: its definition and hash
+    writer.add_topic('/pursuer_0/odom', 'nav_msgs/msg/Odometry')
+    writer.close()
+    from rosbags.rosbag2 import Reader
+    with Reader(tmp_path / 'bag') as reader:
+        (conn,) = reader.connections
+    assert conn.digest.startswith('RIHS01_') and type_store([conn], 'bag')
+    # The same definition with one field renamed: another type under the same name.
+    renamed = MessageDefinition(MessageDefinitionFormat.MSG,
+                                conn.msgdef.data.replace('child_frame_id', 'child_frame'))
+    assert renamed.data != conn.msgdef.data
+    with pytest.raises(ValueError, match=r'bag: topic /pursuer_0/odom: its '
+                       r'nav_msgs/msg/Odometry definition hashes to RIHS01_\w+, not its '
+                       r'recorded RIHS01_'):
+        type_store([_odometry_connection(renamed, conn.digest)], 'bag')

@@ -21,9 +21,9 @@ import tempfile
 import time
 from typing import Callable, Iterator, Optional, Sequence
 
-from rosbags.highlevel import AnyReader
 from rosbags.interfaces import (
     Connection,
+    MessageDefinitionFormat,
     Qos,
     QosDurability,
     QosHistory,
@@ -31,7 +31,7 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.rosbag2.storage_mcap import (
     Channel,
     decompress,
@@ -41,7 +41,8 @@ from rosbags.rosbag2.storage_mcap import (
     write_string,
 )
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
-from rosbags.typesys import get_typestore, Stores
+from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestore, Stores
+from rosbags.typesys.store import Typestore
 
 _STORAGE = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 STORAGES = tuple(_STORAGE)
@@ -229,7 +230,9 @@ class TopicSummary:
 
 def summarize(path: Path) -> tuple[list[TopicSummary], float, float]:
     """Return the topics of a bag with their counts, and its start and end time (s)."""
-    with AnyReader([Path(path)]) as reader:
+    # rosbags' own bag reader: its connections and times need no message definitions
+    # (AnyReader would parse every topic's first).
+    with Reader(Path(path)) as reader:
         counts: dict[tuple[str, str], int] = {}
         for c in reader.connections:
             key = (c.topic, c.msgtype)
@@ -244,15 +247,57 @@ def messages(path: Path, topics: Optional[list[str]] = None,
     """Yield ``(topic, stamp_ns, message)`` of a bag in time order, decoded by rosbags.
 
     Only the topics in ``topics`` and those ``select`` takes (each: all if None); the others
-    are not decoded.
+    are not decoded, nor their message definitions parsed.
     """
-    with AnyReader([Path(path)]) as reader:
+    with Reader(Path(path)) as reader:
         conns = [c for c in reader.connections if (topics is None or c.topic in topics)
                  and (select is None or select(c.topic))]
         if not conns:
             return  # (rosbags reads no connections given as all of them)
+        deserialize = type_store(conns, path).deserialize_cdr
         for conn, stamp, raw in reader.messages(connections=conns):
-            yield conn.topic, stamp, reader.deserialize(raw, conn.msgtype)
+            yield conn.topic, stamp, deserialize(raw, conn.msgtype)
+
+
+def type_store(connections: Sequence[Connection], path: Path) -> Typestore:
+    """Return a rosbags type store of the message definitions ``connections`` carry.
+
+    As rosbags' ``AnyReader`` makes one (a type's definition taken from the bag, checked
+    against the connection's RIHS01 hash), but from these connections alone and each
+    definition parsed once: a run's bag has some 70 topics, twenty of them Odometry, and
+    parsing all their definitions was most of the time it took to open. A type that no
+    definition gives (a bag recorded without them) is Jazzy's.
+
+    Raises:
+        ValueError: a definition that does not match its connection's type hash.
+
+    """
+    types: dict = {}
+    parsed: set = set()
+    for c in connections:
+        key = (c.msgdef.format, c.msgdef.data)
+        if c.msgdef.format == MessageDefinitionFormat.NONE or key in parsed:
+            continue
+        parsed.add(key)
+        if c.msgdef.format == MessageDefinitionFormat.MSG:
+            types.update(get_types_from_msg(c.msgdef.data, c.msgtype))
+            continue
+        sep = '=' * 80 + '\n'
+        if c.msgdef.data.startswith(f'{sep}IDL: '):
+            for part in c.msgdef.data.split(sep)[1:]:
+                types.update(get_types_from_idl(part.split('\n', 1)[1]))
+        else:
+            types.update(get_types_from_idl(c.msgdef.data))
+    if {c.msgtype for c in connections} - types.keys():  # (with the types they hold)
+        types = {**get_typestore(Stores.ROS2_JAZZY).fielddefs, **types}
+    store = get_typestore(Stores.EMPTY)
+    store.register(types)
+    for c in connections:
+        if c.digest and c.msgtype in store.fielddefs and \
+                (have := store.hash_rihs01(c.msgtype)) != c.digest:
+            raise ValueError(f'{path}: topic {c.topic}: its {c.msgtype} definition hashes to '
+                             f'{have}, not its recorded {c.digest}')
+    return store
 
 
 @dataclass(frozen=True)
