@@ -181,6 +181,13 @@ class RecorderNode(Node):
             # The sim's last message of a step: the bag has the step.
             self._progress_pub.publish(Header(stamp=deserialize_message(data, Header).stamp))
 
+    def unpublished(self) -> bool:
+        """Return whether no other node publishes any topic this records (all stopped)."""
+        me = (self.get_name(), self.get_namespace())
+        return not any((i.node_name, i.node_namespace) != me
+                       for topic in self._subs
+                       for i in self.get_publishers_info_by_topic(topic))
+
     def close(self) -> None:
         """Close the bag and log what it holds."""
         if not self.bag.closed:
@@ -194,7 +201,7 @@ class RecorderNode(Node):
 def main(args: Optional[list[str]] = None) -> int:
     """Record until Ctrl-C / SIGTERM, take what has already arrived, then close the bag."""
     return run(RecorderNode, 'recorder', args, on_exit=RecorderNode.close,
-               drain=lambda n: sum(n.bag.counts.values()))
+               drain=lambda n: sum(n.bag.counts.values()), settled=RecorderNode.unpublished)
 
 
 if __name__ == '__main__':

@@ -84,13 +84,16 @@ def int_range(lo: int, hi: int) -> list[IntegerRange]:
 def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
         done: Optional[Callable[[N], bool]] = None,
         on_exit: Optional[Callable[[N], None]] = None,
-        drain: Optional[Callable[[N], int]] = None) -> int:
+        drain: Optional[Callable[[N], int]] = None,
+        settled: Optional[Callable[[N], bool]] = None) -> int:
     """Create a node with ``make`` and spin it until shutdown, or until ``done(node)``.
 
     With ``drain`` (a count of the messages the node has handled), SIGINT and SIGTERM do not
     shut the context down at once: the node goes on taking what has already arrived until
     the count stops growing for ``DRAIN_QUIET`` wall seconds (at most ``DRAIN_LIMIT``), so
-    that a recorder stopped right after the last publisher loses nothing.
+    that a recorder stopped right after the last publisher loses nothing. ``settled(node)``
+    True (no publisher left to send more: a run's other nodes all stopped) ends it after
+    ``DRAIN_SETTLED`` seconds without a new message instead.
     """
     # A flag, not a threading.Event: a second SIGTERM (the kernel's, then the watcher's)
     # may run the handler inside the first one, and Event.set takes a lock it would hold.
@@ -127,7 +130,8 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
         while rclpy.ok() and not stop[0] and not (done is not None and done(node)):
             executor.spin_once(timeout_sec=0.1)
         if drain is not None and stop[0]:
-            _drain(executor, lambda: drain(node))
+            _drain(executor, lambda: drain(node),
+                   None if settled is None else lambda: settled(node))
     except USER_ERRORS as exc:
         print(f'{name}: error: {user_error(exc)}', file=sys.stderr)
         return 2
@@ -317,14 +321,22 @@ def _alive(pid: int) -> bool:
 
 DRAIN_QUIET = 0.5
 """Wall seconds without a new message that end a drain."""
+DRAIN_SETTLED = 0.1
+"""Wall seconds without a new message that end a drain once no publisher is left (what was
+sent is then in this process's queues: two of the executor's empty waits tell)."""
 DRAIN_LIMIT = 15.0
 """Wall seconds a drain may take at most."""
 
 
-def _drain(executor: Executor, count: Callable[[], int]) -> None:
+def _drain(executor: Executor, count: Callable[[], int],
+           settled: Optional[Callable[[], bool]] = None) -> None:
     end = time.monotonic() + DRAIN_LIMIT
     last, quiet_since = count(), time.monotonic()
-    while time.monotonic() < end and time.monotonic() - quiet_since < DRAIN_QUIET:
+    while time.monotonic() < end:
+        quiet = time.monotonic() - quiet_since
+        if quiet >= DRAIN_QUIET or (settled is not None and quiet >= DRAIN_SETTLED
+                                    and settled()):
+            return
         executor.spin_once(timeout_sec=0.05)
         if count() != last:
             last, quiet_since = count(), time.monotonic()
