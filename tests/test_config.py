@@ -2,6 +2,7 @@
 
 from dataclasses import dataclass, fields
 import math
+from pathlib import Path
 import subprocess
 import sys
 
@@ -119,10 +120,32 @@ def test_launcher_parameters_reach_nodes_and_runner_alike():
     ('planner.replan_rate=fast', 'planner.replan_rate: must be float'),
     ('radar.range=2', "no node 'radar'"),
     ('k_confirm=2', 'expected NODE.NAME=VALUE'),
+    # The run's own wiring: a sim that never ends, one stage free-running.
+    ('sim.exit_at_end=false', 'sim.exit_at_end: set by the launcher: the run ends when'),
+    ('sim.lockstep=false', 'sim.lockstep: set by the launcher: lockstep unless --no-lockstep'),
+    ('tracker.lockstep=false', 'tracker.lockstep: set by the launcher'),
+    # Unknown: every name -p takes for the node is listed, its node's own too.
+    ('sim.nonexistent=1', r'sim.nonexistent: unknown; known: cmd_timeout, captures, '
+     r'real_time_factor, lockstep_timeout, start_timeout, marker_rate$'),
+    # As rcl reads them: floats, not finite.
+    ('sim.cmd_timeout=nan', 'sim.cmd_timeout: must be finite, got nan'),
+    ('tracker.arrival_settle=-inf', 'tracker.arrival_settle: must be finite, got -inf'),
+    ('sim.cmd_timeout=nan2', "sim.cmd_timeout: must be float, got 'nan2'"),
 ])
 def test_bad_launcher_parameters(assignment, message):
     with pytest.raises(ConfigError, match=message):
         node_parameters([assignment])
+
+
+def test_the_parameters_refused_as_wired_are_those_the_launcher_sets():
+    from mp_bringup.launcher import WIRED
+    from mp_sim.sim_node import SimNodeConfig
+    from mp_tracker.tracker_node import TrackerNodeConfig
+    specs = {s.name: s for s in node_specs(load_scenario('paper'), 'paper', Path('bag'), True,
+                                           status_file=Path('status.json'))}
+    for node, cls in (('sim', SimNodeConfig), ('tracker', TrackerNodeConfig)):
+        node_own = set(cls.__dataclass_fields__) | {'lockstep'}
+        assert set(WIRED[node]) == set(specs[node].params) & node_own, node
 
 
 def test_marco_polo_rejects_a_bad_parameter_in_one_line(tmp_path):

@@ -50,7 +50,7 @@ from typing import Any, Collection, IO, Mapping, Optional, Sequence
 
 import yaml
 
-from mp_msgs_py.config import ConfigError, from_parameters
+from mp_msgs_py.config import ConfigError, from_parameters, params_of, unknown
 from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario, Scenario, ScenarioError
 
 RUN_MARKER = '.marco_polo_run'
@@ -113,7 +113,8 @@ def node_specs(scenario: Scenario, scenario_path: str, bag: Optional[Path], lock
                                   'wait_for_planner': lockstep, **params.get('pursuit', {})}))
     # The sim last: it holds its first step until the others (and the recorder) listen.
     specs.append(NodeSpec('sim', 'sim', package='mp_sim', params={
-        **common, 'lockstep': lockstep, 'expected_controllers': n if lockstep else 0,
+        **common, 'lockstep': lockstep, 'exit_at_end': True,
+        'expected_controllers': n if lockstep else 0,
         'wait_for_stages': lockstep and not sim_only, 'wait_for_subscribers': bag is not None,
         **({'status_file': str(status_file)} if status_file is not None else {}),
         **params.get('sim', {})}))
@@ -220,15 +221,39 @@ def node_parameters(assignments: Sequence[str]) -> dict[str, dict[str, Any]]:
             raise ConfigError(f'{node}.*', f'no node {node!r} (nodes: '
                               f'{", ".join(STAGE_CONFIGS)})')
         classes = [STAGE_CONFIGS[node], *node_configs.get(node, [])]
+        wired = WIRED.get(node, {})
         out[node] = {}
         for name, value in values.items():
-            owner = next((c for c in classes if name in c.__dataclass_fields__), classes[0])
+            if name in wired:
+                raise ConfigError(f'{node}.{name}', f'set by the launcher: {wired[name]}')
+            owner = next((c for c in classes if name in c.__dataclass_fields__), None)
+            if owner is None:
+                raise ConfigError(f'{node}.{name}', unknown(name, [
+                    n for c in classes for n, *_ in params_of(c) if n not in wired]))
+            kind = next(k for n, _, k, _ in params_of(owner) if n == name)
+            if kind is float and isinstance(value, str) and value.strip().lower().lstrip(
+                    '+-').lstrip('.') in ('nan', 'inf', 'infinity'):
+                value = float(value.strip().replace('.', ''))  # as rcl reads it: a float
             try:
                 config = from_parameters(owner, {name: value})
             except ConfigError as exc:
                 raise ConfigError(f'{node}.{exc.name}', exc.reason) from None
             out[node][name] = getattr(config, name)
     return out
+
+
+WIRED = {
+    'sim': {'lockstep': 'lockstep unless --no-lockstep',
+            'expected_controllers': "the run's pursuits, in lockstep",
+            'wait_for_stages': 'in lockstep, unless --sim-only',
+            'wait_for_subscribers': 'when the run is recorded (not with --no-record)',
+            'status_file': 'in the run folder, where the launcher reads how the run went',
+            'exit_at_end': 'the run ends when the sim has simulated the duration'},
+    'tracker': {'lockstep': 'lockstep unless --no-lockstep'},
+}
+"""The node parameters :func:`node_specs` sets for the run, by node, and how: given with
+``-p`` they would undo the run's own wiring (a sim that never exits, one stage free-running
+while the others wait for it)."""
 
 
 def _ros_value(value: object) -> str:
@@ -824,7 +849,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--no-record', dest='record', action='store_false',
                         help='do not record a bag (no summary or figure either)')
     parser.add_argument('--no-animation', dest='animation', action='store_false',
-                        help='do not write run.gif (it takes about 15 s)')
+                        help='do not write run.gif (it takes some seconds)')
     parser.add_argument('--sim-only', action='store_true',
                         help='run the simulator (and recorder) alone: the robots stand still')
     parser.add_argument('--time-limit', type=_finite, default=None,

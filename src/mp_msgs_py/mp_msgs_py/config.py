@@ -10,7 +10,7 @@ default exists in exactly one place. ROS-free.
 from dataclasses import dataclass, field, fields, MISSING
 import difflib
 import math
-from typing import Any, Mapping, Optional, TypeVar
+from typing import Any, Iterable, Mapping, Optional, TypeVar
 
 C = TypeVar('C')
 
@@ -106,11 +106,17 @@ def from_parameters(cls: type[C], values: Mapping[str, Any]) -> C:
     kwargs = {}
     for name, value in values.items():
         if name not in known:
-            near = difflib.get_close_matches(name, known, n=1)
-            raise ConfigError(name, 'unknown' + (f" (did you mean '{near[0]}'?)" if near else
-                                                 f'; known: {", ".join(known)}'))
+            raise ConfigError(name, unknown(name, known))
         kwargs[name] = check_value(name, *known[name], value)
     return cls(**kwargs)
+
+
+def unknown(name: str, known: Iterable[str]) -> str:
+    """Return why ``name`` is refused: unknown, with the nearest of ``known`` or all of them."""
+    known = list(known)
+    near = difflib.get_close_matches(name, known, n=1)
+    return 'unknown' + (f" (did you mean '{near[0]}'?)" if near else
+                        f'; known: {", ".join(known)}')
 
 
 def changed(config: Any) -> dict[str, Any]:
