@@ -173,7 +173,14 @@ def test_a_node_declares_its_stage_parameters(ros_context):
         assert node.ports.stage.config == PlannerConfig(replan_rate=2.0)
         d = node.describe_parameter('replan_rate')
         assert d.read_only and d.floating_point_range[0].from_value == 0.01
-        assert '[Hz]' in d.description
+        assert '[Hz]' in d.description and d.additional_constraints == ''
+        # A choice's options are its constraints, as `ros2 param describe` shows them.
+        choices = {f.name: f.metadata['param'].choices for f in fields(PlannerConfig)
+                   if f.metadata['param'].choices}
+        assert choices['strategy'][0] == ''  # the scenario's
+        for name, options in choices.items():
+            got = node.describe_parameter(name).additional_constraints
+            assert got == 'one of: ' + ', '.join(repr(o) if o == '' else o for o in options)
     finally:
         node.destroy_node()
 

@@ -24,11 +24,14 @@ _BIG = 1e300  # an open end of a ROS range (the descriptor has no "unbounded")
 
 
 def descriptor(meta: Param, kind: type) -> ParameterDescriptor:
-    """Return the ROS descriptor of a parameter: description, unit, range, read-only."""
+    """Return the ROS descriptor of a parameter: description, unit, range, choices, read-only."""
     text = meta.description + (f' [{meta.unit}]' if meta.unit else '')
+    # ``ros2 param describe`` shows the choices as the constraints (an empty string as '').
+    choices = ', '.join("''" if c == '' else str(c) for c in meta.choices)
     if meta.choices:
-        text += f' (one of: {", ".join(map(str, meta.choices))})'
-    d = ParameterDescriptor(description=text, read_only=meta.read_only)
+        text += f' (one of: {choices})'
+    d = ParameterDescriptor(description=text, read_only=meta.read_only,
+                            additional_constraints=f'one of: {choices}' if choices else '')
     if meta.low is not None or meta.high is not None:
         if kind is float:
             d.floating_point_range = [FloatingPointRange(
