@@ -37,6 +37,18 @@ BAD_PARAMETERS = [
      'recorder: error: parameter discovery_period: 0.0 is out of range [0.01, 10]'),
 ]
 
+# A name the node does not have, given to it on the command line (for every node, or for this
+# one by name): a typo, not a parameter to ignore. Known once the node has declared its own,
+# so among the lines it logs as it starts (and, the recorder, as it closes the bag it opened).
+UNKNOWN_PARAMETERS = [
+    ('sim', ['-p', 'cmd_timout:=1.0'],
+     "sim: error: parameter cmd_timout: unknown (did you mean 'cmd_timeout'?)"),
+    ('tracker', ['-p', 'tracker:k_confirm_at:=2'],
+     "tracker: error: parameter k_confirm_at: unknown (did you mean 'k_confirm'?)"),
+    ('recorder', ['-p', 'ouptut:=bag'],
+     "recorder: error: parameter ouptut: unknown (did you mean 'output'?)"),
+]
+
 BAD_ROS_ARGS = [
     (['-p', 'real_time_factor'],
      "sim: error: --ros-args: Couldn't parse parameter override rule: '-p real_time_factor'"),
@@ -63,6 +75,16 @@ def test_bad_parameter_is_one_line_and_exit_2(exe, args, expected, tmp_path, ros
     assert proc.stdout == ''
 
 
+@pytest.mark.parametrize('exe, args, expected', UNKNOWN_PARAMETERS,
+                         ids=[f'{e}-{a[1]}' for e, a, _ in UNKNOWN_PARAMETERS])
+def test_an_unknown_parameter_is_refused_with_the_nearest_name(exe, args, expected, tmp_path,
+                                                               ros_domain):
+    proc = run_node(exe, args, tmp_path, ros_domain, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    errors = [line for line in proc.stderr.splitlines() if not line.startswith('[INFO]')]
+    assert errors == [expected], proc.stderr
+
+
 @pytest.mark.parametrize('args, expected', BAD_ROS_ARGS, ids=[a[0] for a, _ in BAD_ROS_ARGS])
 def test_unusable_ros_args_are_one_line_and_exit_2(args, expected, tmp_path, ros_domain):
     proc = run_node('sim', args, tmp_path, ros_domain)
@@ -77,10 +99,28 @@ def test_a_good_parameter_is_taken(tmp_path, ros_domain):
     tree = yaml.safe_load(scenario_path('paper').read_text())
     tree['simulation']['duration'] = 1.0
     scenario.write_text(yaml.safe_dump(tree))
+    # With a parameter for another node (as a shared command line gives), which it leaves.
     proc = run_node('sim', ['-p', f'scenario:={scenario}', '-p', 'real_time_factor:=0.0',
-                            '-p', 'marker_rate:=2.0'], tmp_path, ros_domain)
+                            '-p', 'marker_rate:=2.0', '-p', 'tracker:k_confirm:=2'], tmp_path,
+                    ros_domain)
     assert proc.returncode == 0, proc.stderr
     assert 'error' not in proc.stderr
+
+
+@pytest.mark.parametrize('exe, argv, stray', [
+    ('sim', ['-p', 'scenario:=paper_open'], '-p'),  # rcl takes scenario:=... as a remapping
+    ('pursuit', ['--bogus-flag'], '--bogus-flag'),
+    ('tracker', ['extra', '--ros-args', '-p', 'lockstep:=true'], 'extra'),
+])
+def test_arguments_that_are_not_ros_arguments_are_refused(exe, argv, stray, tmp_path,
+                                                          ros_domain):
+    # Once they ran the node with its defaults (the default scenario for paper_open).
+    proc = subprocess.run([str(BIN / exe), *argv], capture_output=True, text=True, timeout=60,
+                          env=subprocess_env(ros_domain, tmp_path))
+    assert proc.returncode == 2, proc.stderr
+    ours = [line for line in proc.stderr.splitlines() if not line.startswith('[WARN]')]
+    assert ours == [f'{exe}: error: unexpected argument {stray}: the node takes ROS arguments '
+                    f'only, after --ros-args ({exe} --ros-args -p NAME:=VALUE -r FROM:=TO ...)']
 
 
 def test_a_value_the_node_refuses_itself_is_one_line_and_exit_2(tmp_path, ros_domain):

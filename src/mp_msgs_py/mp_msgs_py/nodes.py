@@ -32,8 +32,9 @@ from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
 
-from mp_msgs_py.config import ConfigError
+from mp_msgs_py.config import ConfigError, unknown
 from mp_msgs_py.scenario import ScenarioError
 
 N = TypeVar('N', bound=Node)
@@ -117,6 +118,14 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
         if not any(str(a).startswith('--log-level') for a in (sys.argv if args is None
                                                                else args)):
             rclpy.logging.set_logger_level('rcl', rcl_level)
+    argv = sys.argv[1:] if args is None else list(args)
+    stray = stray_arguments(argv)
+    if stray:
+        print(f'{name}: error: unexpected argument{"s" if len(stray) > 1 else ""} '
+              f'{" ".join(stray)}: the node takes ROS arguments only, after --ros-args '
+              f'({name} --ros-args -p NAME:=VALUE -r FROM:=TO ...)', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
     # Before the drain's handlers: the executor installs its own (a shutdown on SIGINT/SIGTERM).
     executor = EventsExecutor()
     if drain is not None:
@@ -125,6 +134,9 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
     node = None
     try:
         node = make()
+        for given in command_line_parameters(argv, node.get_name()):
+            if not node.has_parameter(given):
+                raise ConfigError(given, unknown(given, sorted(node.get_parameters_by_prefix(''))))
         executor.add_node(node)
         # Never EventsExecutor.spin(): in rclpy 7.1.5 it stops taking messages.
         while rclpy.ok() and not stop[0] and not (done is not None and done(node)):
@@ -145,6 +157,37 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def stray_arguments(argv: list[str]) -> list[str]:
+    """Return the arguments of ``argv`` (no program name) that are not ROS arguments.
+
+    A node takes none: ``sim -p scenario:=x`` (no ``--ros-args``) would run the default
+    scenario, the ``-p`` ignored (and rcl would read ``scenario:=x`` as a remapping).
+    """
+    return remove_ros_args(['node', *argv])[1:]
+
+
+def command_line_parameters(argv: list[str], node_name: str) -> list[str]:
+    """Return the names ``-p``/``--param`` give in the ROS arguments of ``argv`` for the node.
+
+    Those given for all nodes (``-p name:=value``) or for this one (``-p node:name:=value``),
+    not a parameters file's, which may hold other nodes' parameters too.
+    """
+    names, ros, i = [], False, 0
+    while i < len(argv):
+        a = argv[i]
+        if a == '--ros-args':
+            ros = True
+        elif a == '--':
+            ros = False
+        elif ros and a in ('-p', '--param') and i + 1 < len(argv):
+            i += 1
+            target, _, name = argv[i].partition(':=')[0].rpartition(':')
+            if not target or target == node_name:
+                names.append(name)
+        i += 1
+    return names
 
 
 def _log_refused(node: Node) -> None:
