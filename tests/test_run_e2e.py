@@ -188,6 +188,11 @@ def test_ctrl_c_leaves_a_complete_bag(tmp_path, ros_domain):
     assert proc.returncode == 130, stdout
     assert stdout.rstrip().endswith('marco_polo: run interrupted (exit 130)'), stdout[-2000:]
     assert 'run failed' not in stdout
+    # Every node stopped between two callbacks: none cut short by the signal (it was logged
+    # as a FATAL exception with its traceback, its context already gone).
+    ugly = [line for line in stdout.splitlines()
+            if 'Traceback' in line or '[FATAL]' in line or 'context is invalid' in line]
+    assert not ugly, ugly
     topics, start, end = summarize(out / 'bag')
     counts = {t.topic: t.count for t in topics}
     assert counts['/clock'] > 10

@@ -87,10 +87,11 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
         on_exit: Optional[Callable[[N], None]] = None,
         drain: Optional[Callable[[N], int]] = None,
         settled: Optional[Callable[[N], bool]] = None) -> int:
-    """Create a node with ``make`` and spin it until shutdown, or until ``done(node)``.
+    """Create a node with ``make`` and spin it until SIGINT or SIGTERM, or ``done(node)``.
 
-    With ``drain`` (a count of the messages the node has handled), SIGINT and SIGTERM do not
-    shut the context down at once: the node goes on taking what has already arrived until
+    A signal ends the spin between two callbacks (none is cut short); then ``on_exit(node)``
+    runs, the node is destroyed and the context shut down. With ``drain`` (a count of the
+    messages the node has handled), the node first goes on taking what has already arrived until
     the count stops growing for ``DRAIN_QUIET`` wall seconds (at most ``DRAIN_LIMIT``), so
     that a recorder stopped right after the last publisher loses nothing. ``settled(node)``
     True (no publisher left to send more: a run's other nodes all stopped) ends it after
@@ -104,10 +105,11 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
     rcl_level = rclpy.logging.get_logger_level('rcl')
     rclpy.logging.set_logger_level('rcl', rclpy.logging.LoggingSeverity.FATAL)
     try:
-        if drain is not None:
-            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        else:
-            rclpy.init(args=args)
+        # SIGINT and SIGTERM set a flag the loop below reads between callbacks (rclpy's own
+        # handlers shut the context down at once, and Python's raises KeyboardInterrupt in
+        # whichever callback runs: the executor logged it as a FATAL exception, with its
+        # traceback, and a callback still running found its context gone).
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except (_rclpy.UnknownROSArgsError, _rclpy.RCLError) as exc:
         message = ros_args_error(exc)
         if message is None:
@@ -126,11 +128,10 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
               f'({name} --ros-args -p NAME:=VALUE -r FROM:=TO ...)', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    # Before the drain's handlers: the executor installs its own (a shutdown on SIGINT/SIGTERM).
+    # Before the handlers below: the executor installs its own (a shutdown on SIGINT/SIGTERM).
     executor = EventsExecutor()
-    if drain is not None:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.__setitem__(0, True))
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.__setitem__(0, True))
     node = None
     try:
         node = make()
