@@ -44,7 +44,14 @@ class TrackModel:
 
     @property
     def sigma_v(self) -> float:
-        """Prior std of each velocity component: speed uniform in [0, v_max]."""
+        """Prior std of each velocity component: v_max / sqrt(3).
+
+        That is the root mean square of a speed uniform in [0, v_max], the speed's and not a
+        component's: with a uniform heading a component's is v_max / sqrt(6), so this prior's
+        variance is twice that model's (found by an outside audit). It is weak once a track has
+        a few detections; kept as it is, since every benchmarked run used it: a narrower one is
+        a change to the tracker for the mission benchmark to judge.
+        """
         return self.v_max / math.sqrt(3.0)
 
 
