@@ -307,3 +307,26 @@ def test_a_string_parameter_reaches_the_node_as_the_same_string(value, ros_domai
     finally:
         ctx.try_shutdown()
     assert got == {'scenario': value, 'seed': 3, 'lockstep': True, 'rate': 2.5}
+
+
+def test_a_node_that_crashes_as_it_is_stopped_is_said(tmp_path):
+    """The run is complete (its sim finished), but a node's crash in its teardown is said."""
+    body = {
+        'sim': 'time.sleep(2.0)\nsys.exit(0)\n',  # runs its scenario, then ends
+        'pursuit_0': 'signal.signal(signal.SIGINT, lambda *_: sys.exit(0))\n'
+                     'while True:\n    time.sleep(0.05)\n',
+        'pursuit_1': 'def crash(*_):\n    signal.signal(signal.SIGSEGV, signal.SIG_DFL)\n'
+                     '    os.kill(os.getpid(), signal.SIGSEGV)\n'
+                     'signal.signal(signal.SIGINT, crash)\n'
+                     'while True:\n    time.sleep(0.05)\n'}
+    specs = []
+    for name in ('pursuit_0', 'pursuit_1', 'sim'):
+        script = tmp_path / name
+        script.write_text(f'#!{sys.executable}\nimport os, signal, sys, time\n{body[name]}')
+        script.chmod(script.stat().st_mode | stat.S_IXUSR)
+        specs.append(NodeSpec(name, str(script), namespace='' if name == 'sim' else
+                              f'pursuer_{name[-1]}'))
+    out = io.StringIO()
+    assert run(specs, tmp_path / 'run', out=out, time_limit=60.0) == 0
+    said = [line for line in out.getvalue().splitlines() if 'as it was stopped' in line]
+    assert said == ["marco_polo: node 'pursuit_1' ended with signal 11 as it was stopped"]

@@ -660,10 +660,17 @@ def run(specs: list[NodeSpec], output: Path, out: IO[str] = sys.stdout,
             watch.close()
         # Every node but the recorder at once, then the recorder, which takes what has
         # already arrived before it closes the bag.
+        running = [p for p in procs if p.popen.poll() is None]
         stop_all([p for p in procs if p.spec.name != 'recorder'], deadline=5.0)
         stop_all([p for p in procs if p.spec.name == 'recorder'], deadline=20.0)
         signal.signal(signal.SIGINT, previous)
         signal.signal(signal.SIGTERM, previous_term)
+        # A node stops on SIGINT with exit code 0: anything else is said (a crash in its
+        # teardown, or one that had to be ended), though what it made is complete.
+        for p in running:
+            if p.popen.returncode:
+                out.write(f'marco_polo: node {p.spec.name!r} ended with '
+                          f'{_how(p.popen.returncode)} as it was stopped\n')
         for p in procs:
             if p.spec.name == 'recorder' and 'output' in p.spec.params:
                 repair_if_needed(Path(p.spec.params['output']), p.popen.returncode, out)
