@@ -76,3 +76,26 @@ def test_an_npz_that_cannot_be_written_is_one_line_and_exit_1(bag, tmp_path, cap
     err = capsys.readouterr().err
     assert err.splitlines() == [f'bag_summary: error: --npz {tmp_path}/afile/run.npz: cannot '
                                 'be written: Not a directory']
+
+
+@pytest.mark.parametrize('npz', [False, True])
+def test_a_definition_that_does_not_match_its_type_hash_is_one_line_and_exit_2(
+        tmp_path, capsys, npz):
+    from mp_bringup.bag_summary import main
+    store = get_typestore(Stores.ROS2_JAZZY)
+    bag = BagWriter(tmp_path / 'bag', 'sqlite3')  # its hashes in metadata.yaml, as text
+    bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+    clock = store.types['rosgraph_msgs/msg/Clock'](
+        clock=store.types['builtin_interfaces/msg/Time'](sec=1, nanosec=0))
+    bag.write('/clock', 10**9, bytes(store.serialize_cdr(clock, 'rosgraph_msgs/msg/Clock')))
+    bag.close()
+    meta = tmp_path / 'bag' / 'metadata.yaml'
+    good = store.hash_rihs01('rosgraph_msgs/msg/Clock')
+    assert good in meta.read_text()
+    meta.write_text(meta.read_text().replace(good, 'RIHS01_' + '0' * 64))
+    args = [str(tmp_path / 'bag')] + (['--npz', str(tmp_path / 'run.npz')] if npz else [])
+    assert main(args) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(f'bag_summary: error: {tmp_path}/bag: cannot '
+                                               'be read as a rosbag2 bag: ')
+    assert 'topic /clock: its rosgraph_msgs/msg/Clock definition hashes to ' in err[0]

@@ -1,5 +1,7 @@
 """What a run's messages are read into: each topic by its absolute name, the rest ignored."""
 
+import struct
+
 import pytest
 
 from mp_bringup.run_data import run_from_messages
@@ -117,3 +119,24 @@ def test_a_definition_that_does_not_hash_to_its_connection_s_type_hash_is_refuse
                        r'nav_msgs/msg/Odometry definition hashes to RIHS01_\w+, not its '
                        r'recorded RIHS01_'):
         type_store([_odometry_connection(renamed, conn.digest)], 'bag')
+
+
+def test_two_types_of_the_same_text_are_both_read():
+    """Two types with one text (as Twist and Accel, or a package's own): both are read."""
+    from rosbags.interfaces import (
+        Connection,
+        ConnectionExtRosbag2,
+        MessageDefinition,
+        MessageDefinitionFormat,
+    )
+
+    from mp_bringup.bag import type_store
+    text = MessageDefinition(MessageDefinitionFormat.MSG, 'float64 x\nfloat64 y\n')
+    names = ('a_msgs/msg/P', 'a_msgs/msg/Q')  # in no store of rosbags': only the bag has them
+    conns = [Connection(k, f'/t{k}', name, text, '', 1, ConnectionExtRosbag2('cdr', []), None)
+             for k, name in enumerate(names)]
+    store = type_store(conns, 'bag')
+    raw = bytes([0, 1, 0, 0]) + struct.pack('<dd', 1.5, -2.0)  # little-endian CDR
+    for name in names:
+        msg = store.deserialize_cdr(raw, name)
+        assert (msg.x, msg.y) == (1.5, -2.0)

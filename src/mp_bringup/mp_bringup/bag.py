@@ -229,10 +229,15 @@ class TopicSummary:
 
 
 def summarize(path: Path) -> tuple[list[TopicSummary], float, float]:
-    """Return the topics of a bag with their counts, and its start and end time (s)."""
-    # rosbags' own bag reader: its connections and times need no message definitions
-    # (AnyReader would parse every topic's first).
+    """Return the topics of a bag with their counts, and its start and end time (s).
+
+    Raises:
+        ValueError: a topic's message definition that does not match its type hash (every
+            topic's is checked, as when its messages are read).
+
+    """
     with Reader(Path(path)) as reader:
+        type_store(reader.connections, path)
         counts: dict[tuple[str, str], int] = {}
         for c in reader.connections:
             key = (c.topic, c.msgtype)
@@ -275,7 +280,8 @@ def type_store(connections: Sequence[Connection], path: Path) -> Typestore:
     types: dict = {}
     parsed: set = set()
     for c in connections:
-        key = (c.msgdef.format, c.msgdef.data)
+        # (With the type's name: two types may have the same text, Twist and Accel do.)
+        key = (c.msgtype, c.msgdef.format, c.msgdef.data)
         if c.msgdef.format == MessageDefinitionFormat.NONE or key in parsed:
             continue
         parsed.add(key)

@@ -61,6 +61,10 @@ def main(argv: Optional[list[str]] = None) -> int:
             print(f'bag_summary: error: --npz {args.npz}: cannot be written: '
                   f'{exc.strerror or exc}', file=sys.stderr)
             return 1
+        except Exception as exc:  # noqa: BLE001 (as above: a message that cannot be read)
+            print(f'bag_summary: error: {args.bag}: its messages cannot be read: {exc}',
+                  file=sys.stderr)
+            return 2
         emit(f'wrote {args.npz}')
     return 0
 
