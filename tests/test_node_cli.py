@@ -108,9 +108,11 @@ def test_a_good_parameter_is_taken(tmp_path, ros_domain):
 
 
 @pytest.mark.parametrize('exe, argv, stray', [
-    ('sim', ['-p', 'scenario:=paper_open'], '-p'),  # rcl takes scenario:=... as a remapping
+    ('sim', ['-p', 'scenario:=paper_open'], '-p scenario:=paper_open'),
+    ('sim', ['scenario:=paper_open'], 'scenario:=paper_open'),  # rcl: a (deprecated) remap
     ('pursuit', ['--bogus-flag'], '--bogus-flag'),
     ('tracker', ['extra', '--ros-args', '-p', 'lockstep:=true'], 'extra'),
+    ('planner', ['--ros-args', '-p', 'replan_rate:=2.0', '--', 'after'], 'after'),
 ])
 def test_arguments_that_are_not_ros_arguments_are_refused(exe, argv, stray, tmp_path,
                                                           ros_domain):
@@ -119,8 +121,10 @@ def test_arguments_that_are_not_ros_arguments_are_refused(exe, argv, stray, tmp_
                           env=subprocess_env(ros_domain, tmp_path))
     assert proc.returncode == 2, proc.stderr
     ours = [line for line in proc.stderr.splitlines() if not line.startswith('[WARN]')]
-    assert ours == [f'{exe}: error: unexpected argument {stray}: the node takes ROS arguments '
-                    f'only, after --ros-args ({exe} --ros-args -p NAME:=VALUE -r FROM:=TO ...)']
+    plural = 's' if ' ' in stray else ''
+    assert ours == [f'{exe}: error: unexpected argument{plural} {stray}: the node takes ROS '
+                    f'arguments only, after --ros-args ({exe} --ros-args -p NAME:=VALUE -r '
+                    'FROM:=TO ...)']
 
 
 def test_a_value_the_node_refuses_itself_is_one_line_and_exit_2(tmp_path, ros_domain):

@@ -665,10 +665,11 @@ def run(specs: list[NodeSpec], output: Path, out: IO[str] = sys.stdout,
         stop_all([p for p in procs if p.spec.name == 'recorder'], deadline=20.0)
         signal.signal(signal.SIGINT, previous)
         signal.signal(signal.SIGTERM, previous_term)
-        # A node stops on SIGINT with exit code 0: anything else is said (a crash in its
-        # teardown, or one that had to be ended), though what it made is complete.
+        # A node stops on SIGINT with exit code 0: a crash in its teardown, or one that had to
+        # be killed, is said, though what it made is complete. (Stopped before it set its
+        # handlers, still starting, a node ends by SIGINT or SIGTERM itself: not said.)
         for p in running:
-            if p.popen.returncode:
+            if p.popen.returncode and -p.popen.returncode not in (signal.SIGINT, signal.SIGTERM):
                 out.write(f'marco_polo: node {p.spec.name!r} ended with '
                           f'{_how(p.popen.returncode)} as it was stopped\n')
         for p in procs:

@@ -89,9 +89,10 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
         settled: Optional[Callable[[N], bool]] = None) -> int:
     """Create a node with ``make`` and spin it until SIGINT or SIGTERM, or ``done(node)``.
 
-    A signal ends the spin between two callbacks (none is cut short); then ``on_exit(node)``
-    runs, the node is destroyed and the context shut down. With ``drain`` (a count of the
-    messages the node has handled), the node first goes on taking what has already arrived until
+    A signal ends the spin between two callbacks (none is cut short), a second one at once
+    (:func:`_on_stop_signal`); then ``on_exit(node)`` runs, the node is destroyed and the
+    context shut down. With ``drain`` (a count of the messages the node has handled), the
+    node first goes on taking what has already arrived until
     the count stops growing for ``DRAIN_QUIET`` wall seconds (at most ``DRAIN_LIMIT``), so
     that a recorder stopped right after the last publisher loses nothing. ``settled(node)``
     True (no publisher left to send more: a run's other nodes all stopped) ends it after
@@ -131,7 +132,7 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
     # Before the handlers below: the executor installs its own (a shutdown on SIGINT/SIGTERM).
     executor = EventsExecutor()
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.__setitem__(0, True))
+        signal.signal(sig, lambda signum, _: _on_stop_signal(stop, signum))
     node = None
     try:
         node = make()
@@ -143,8 +144,9 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
         while rclpy.ok() and not stop[0] and not (done is not None and done(node)):
             executor.spin_once(timeout_sec=0.1)
         if drain is not None and stop[0]:
-            _drain(executor, lambda: drain(node),
-                   None if settled is None else lambda: settled(node))
+            how = _drain(executor, lambda: drain(node),
+                         None if settled is None else lambda: settled(node))
+            node.get_logger().debug(f'drained ({how}): {drain(node)} messages')
     except USER_ERRORS as exc:
         print(f'{name}: error: {user_error(exc)}', file=sys.stderr)
         return 2
@@ -160,13 +162,29 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
     return 0
 
 
+def _on_stop_signal(stop: list, signum: int) -> None:
+    """Stop at the next callback's end; a second SIGINT, or SIGTERM after one, stops now.
+
+    That raises KeyboardInterrupt wherever the node is (a callback stuck), as Python's own
+    handler does at once: Ctrl-C twice, or the launcher's SIGTERM after its SIGINT went
+    unanswered. A second SIGTERM after a SIGTERM does not: a node whose launcher died gets
+    one from the kernel and one from its watcher (:func:`die_with_launcher`), and a recorder
+    is then draining.
+    """
+    if stop[0] and (signum == signal.SIGINT or stop[0] == signal.SIGINT):
+        raise KeyboardInterrupt
+    stop[0] = stop[0] or signum
+
+
 def stray_arguments(argv: list[str]) -> list[str]:
     """Return the arguments of ``argv`` (no program name) that are not ROS arguments.
 
     A node takes none: ``sim -p scenario:=x`` (no ``--ros-args``) would run the default
-    scenario, the ``-p`` ignored (and rcl would read ``scenario:=x`` as a remapping).
+    scenario, the ``-p`` ignored, and rcl reads ``scenario:=x`` before ``--ros-args`` as a
+    remapping (deprecated, with a warning): every argument before ``--ros-args`` is stray.
     """
-    return remove_ros_args(['node', *argv])[1:]
+    first = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
+    return argv[:first] + remove_ros_args(['node', *argv[first:]])[1:]
 
 
 def command_line_parameters(argv: list[str], node_name: str) -> list[str]:
@@ -373,14 +391,17 @@ DRAIN_LIMIT = 15.0
 
 
 def _drain(executor: Executor, count: Callable[[], int],
-           settled: Optional[Callable[[], bool]] = None) -> None:
+           settled: Optional[Callable[[], bool]] = None) -> str:
+    """Spin until ``count()`` stops growing; return how it ended (quiet, settled, limit)."""
     end = time.monotonic() + DRAIN_LIMIT
     last, quiet_since = count(), time.monotonic()
     while time.monotonic() < end:
         quiet = time.monotonic() - quiet_since
-        if quiet >= DRAIN_QUIET or (settled is not None and quiet >= DRAIN_SETTLED
-                                    and settled()):
-            return
+        if quiet >= DRAIN_QUIET:
+            return 'quiet'
+        if settled is not None and quiet >= DRAIN_SETTLED and settled():
+            return 'settled'
         executor.spin_once(timeout_sec=0.05)
         if count() != last:
             last, quiet_since = count(), time.monotonic()
+    return 'limit'
