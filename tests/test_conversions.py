@@ -6,7 +6,7 @@ from hypothesis import given, strategies as st
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-from mp_msgs_py import conversions as cv, names
+from mp_msgs_py import cdr, conversions as cv, names
 from mp_msgs_py.domain import (
     Capture,
     Collision,
@@ -238,6 +238,13 @@ def test_deferred_messages_read_back_what_the_messages_do(data):
         assert deferred._msg is None or decoder is cv.capture_from_msg, encoder.__name__
         assert _bits(got) == _bits(decoder(encoder(*args), *extra)), encoder.__name__
         assert _bits(decoder(deferred, *extra)) == _bits(got)  # and again (kept)
+        # A node's message taken serialized: read off its bytes, what rclpy's message gives.
+        real = encoder(*args)
+        data = serialize_message(real)
+        taken = cv.serialized_message(data, type(real))
+        assert _bits(decoder(taken, *extra)) == _bits(
+            decoder(deserialize_message(data, type(real)), *extra)), encoder.__name__
+        assert taken._msg is None or not cdr.readable(type(real)), encoder.__name__
 
 
 def test_a_deferred_message_is_read_once_and_is_the_message_field_by_field():

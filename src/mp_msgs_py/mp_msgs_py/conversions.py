@@ -25,7 +25,7 @@ The layouts are chosen so that a stock ``ros2 topic echo`` shows what each field
 """
 
 import math
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -43,7 +43,7 @@ import numpy as np
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Int32MultiArray, MultiArrayDimension
 
-from mp_msgs_py import names, validation
+from mp_msgs_py import cdr, names, validation
 from mp_msgs_py.domain import (
     Capture,
     Collision,
@@ -62,21 +62,25 @@ _UNREAD = object()
 
 
 class Deferred:
-    """A message of the in-process runner, built only if something reads its fields.
+    """A message built only if something reads it as a message, not through a decoder.
 
     It holds its encoder and the encoder's arguments, which must not change afterwards (a
-    real message is a copy of them when it is made). A decoder given one reads it without
-    building it, through the same arithmetic as encoding then decoding (the same value to
-    the last bit: :data:`_ROUND_TRIPS`), once per message whoever reads it; any other
-    access (a field, a recorder) gets the real message, built once (:attr:`msg`).
+    real message is a copy of them when it is made): the in-process runner's messages, and
+    a node's serialized ones (:func:`deserialized` of the bytes a raw subscription took). A
+    decoder given one reads it without building it, once per message whoever reads it:
+    the runner's through the same arithmetic as encoding then decoding (the same value to
+    the last bit: :data:`_ROUND_TRIPS`), the node's from its bytes (:mod:`mp_msgs_py.cdr`:
+    the values rclpy would give). Any other access (a field, a recorder) gets the real
+    message, built once (:attr:`msg`).
     """
 
-    __slots__ = ('encoder', 'args', '_msg', '_read')
+    __slots__ = ('encoder', 'args', '_msg', '_read', '_fields')
 
     def __init__(self, encoder: Callable[..., Any], *args: Any):
         self.encoder = encoder
         self.args = args
         self._msg = None
+        self._fields = None
         # What was read, by decoder (by (decoder, extra) when it takes more than the
         # message): a reading with no extra is then one dict lookup (:func:`read`).
         self._read: dict = {}
@@ -87,6 +91,14 @@ class Deferred:
         if self._msg is None:
             self._msg = self.encoder(*self.args)
         return self._msg
+
+    @property
+    def fields(self) -> Any:
+        """What a decoder reads: the fields off the bytes if serialized, else :attr:`msg`."""
+        if self._fields is None:
+            view = cdr.view(*self.args) if self.encoder is deserialized else None
+            self._fields = self.msg if view is None else view
+        return self._fields
 
     def __getattr__(self, name: str) -> Any:
         # Only names that are not this class's own: a field of the real message.
@@ -102,11 +114,31 @@ class Deferred:
         if pure is not None:
             value = pure(*self.args, *extra)
         elif fn in _DECODERS:  # a decoder with no round trip for this encoder
-            value = fn(self.msg, *extra)
+            value = fn(self.fields, *extra)
         else:  # a function of decoders (a decoding and its checks): they read this
             value = fn(self, *extra)
         self._read[key] = value
         return value
+
+
+def deserialized(data: bytes, msg_type: type) -> Any:
+    """Return the ``msg_type`` message serialized in ``data`` (a raw subscription's take).
+
+    As a :class:`Deferred`'s encoder, ``Deferred(deserialized, data, msg_type)``: decoders
+    read the bytes (:func:`mp_msgs_py.cdr.view`) and this runs only for other reads.
+    """
+    from rclpy.serialization import deserialize_message
+    return deserialize_message(data, msg_type)
+
+
+def serialized_message(data: bytes, msg_type: type) -> Deferred:
+    """Return what a node hands its ports for a message taken serialized (``raw=True``)."""
+    return Deferred(deserialized, data, msg_type)
+
+
+def message_fields(data: bytes, msg_type: type) -> Any:
+    """Return the fields of a message taken serialized, read off its bytes if cdr can."""
+    return Deferred(deserialized, data, msg_type).fields
 
 
 def build(encoder: Callable[..., Any], *args: Any) -> Any:
@@ -169,6 +201,15 @@ def clock_time(msg: Clock) -> float:
     if type(msg) is Deferred:
         return msg.read(clock_time)
     return time_from_msg(msg.clock)
+
+
+def header_stamp(msg: Any) -> Optional[float]:
+    """Return the stamp of ``msg``'s header in seconds (None: a message with no header)."""
+    if type(msg) is Deferred:
+        return msg.read(header_stamp)
+    header = getattr(msg, 'header', None)
+    stamp = getattr(header, 'stamp', None)
+    return None if stamp is None else time_from_msg(stamp)
 
 
 def _planar_quaternion(yaw: float) -> tuple[float, float, float, float]:
@@ -526,7 +567,7 @@ _ROUND_TRIPS: dict[tuple[Callable, Callable], Callable] = {
     (status_to_msg, status_from_msg): _status_round_trip,
 }
 """``(encoder, decoder) -> round trip``: what :class:`Deferred` reads without its message."""
-_DECODERS = {decoder for _, decoder in _ROUND_TRIPS} | {capture_from_msg}
+_DECODERS = {decoder for _, decoder in _ROUND_TRIPS} | {capture_from_msg, header_stamp}
 """The decoders that take a :class:`Deferred` (through :meth:`Deferred.read`)."""
 
 

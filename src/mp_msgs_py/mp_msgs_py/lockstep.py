@@ -64,7 +64,10 @@ class StepGate:
         self._held: Optional[tuple[float, dict[str, int]]] = None
         self._last: Optional[float] = None
         self._done_pub = node.create_publisher(Header, done, qos.LOCKSTEP) if done else None
-        node.create_subscription(Header, upstream, self._on_upstream, qos.LOCKSTEP)
+        # Taken serialized: a notice's two fields are read off its bytes.
+        node.create_subscription(
+            Header, upstream, lambda data: self._on_upstream(cv.message_fields(data, Header)),
+            qos.LOCKSTEP, raw=True)
         # Made at the first look, once the executor is known (an EventsExecutor refuses one).
         self._guard = None
 
@@ -84,9 +87,9 @@ class StepGate:
 
         def take_counted(msg: Any) -> None:
             self._taken += 1
-            stamp = getattr(getattr(msg, 'header', None), 'stamp', None)
-            if stamp is not None and self._steps:
-                self._overtaken(cv.time_from_msg(stamp))
+            stamp = cv.header_stamp(msg) if self._steps else None
+            if stamp is not None:
+                self._overtaken(stamp)
                 if self._steps:
                     self._arm()
             self._since[topic] += 1

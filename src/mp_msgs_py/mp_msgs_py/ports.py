@@ -17,6 +17,9 @@ from typing import Any, Callable, Optional, Protocol
 
 from rclpy.qos import QoSProfile
 
+from mp_msgs_py import cdr
+from mp_msgs_py.conversions import serialized_message
+
 Outbox = list[tuple[str, Any]]
 """Messages to publish: ``(topic, message)`` in publishing order."""
 
@@ -52,7 +55,9 @@ def connect(node: Any, ports: Ports,
     Every subscription hands its messages to ``ports.take`` (wrapped by ``counted(callback,
     topic)``, the lockstep gate's count of taken messages), then calls ``on_taken(topic)``;
     ``resolve`` maps a run-relative topic to the name the node uses (a node in a pursuer's
-    namespace).
+    namespace). A type :mod:`mp_msgs_py.cdr` reads is taken serialized and handed on as
+    :func:`mp_msgs_py.conversions.serialized_message`: the decoders read its bytes, and
+    rclpy never builds the message unless a field is read another way.
     A message the ports refused (their ``refused``, :class:`mp_msgs_py.validation.Refusals`)
     is logged as a warning with the count so far, at most once a second.
     """
@@ -67,11 +72,18 @@ def connect(node: Any, ports: Ports,
         if on_taken is not None:
             on_taken(topic)
 
+    def subscribe(topic: Topic) -> Any:
+        callback = counted(partial(take, topic.name), topic.name)
+        if not cdr.readable(topic.msg_type):
+            return node.create_subscription(topic.msg_type, resolve(topic.name), callback,
+                                            topic.qos)
+        msg_type = topic.msg_type
+        return node.create_subscription(
+            msg_type, resolve(topic.name),
+            lambda data: callback(serialized_message(data, msg_type)), topic.qos, raw=True)
+
     return Connection(
-        {topic.name: node.create_subscription(topic.msg_type, resolve(topic.name),
-                                              counted(partial(take, topic.name), topic.name),
-                                              topic.qos)
-         for topic in ports.subscriptions},
+        {topic.name: subscribe(topic) for topic in ports.subscriptions},
         {topic.name: node.create_publisher(topic.msg_type, resolve(topic.name), topic.qos)
          for topic in ports.publications})
 

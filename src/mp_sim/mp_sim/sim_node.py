@@ -134,7 +134,7 @@ class SimNode(Node):
         self._done_pub = self.master.publisher
         # Only to see, before the start, that the later stages of the chain are matched.
         self._stage_probes = [self.create_subscription(Header, topic, lambda _: None,
-                                                       qos.LOCKSTEP)
+                                                       qos.LOCKSTEP, raw=True)
                               for topic in (names.TRACKER_STEP_DONE, names.PLANNER_STEP_DONE)]
         self._stages_seen = 0.0  # since when the graph has been complete and unchanged
         self._graph_seen: tuple = ()
@@ -144,7 +144,9 @@ class SimNode(Node):
         self._flow_since: Optional[float] = None
         self.flow_timeouts = 0
         self._progress_sub = self.create_subscription(
-            Header, names.RECORDER_PROGRESS, self._on_recorder_progress, qos.LOCKSTEP)
+            Header, names.RECORDER_PROGRESS,
+            lambda data: self._on_recorder_progress(cv.message_fields(data, Header)),
+            qos.LOCKSTEP, raw=True)
         self._all_pubs = [*self._io.publishers.values(), self._world_pub, self._marker_pub]
         self._poses_pub = self._io.publishers[names.PURSUER_POSES]
         self._odom_pubs = [self._io.publishers[names.pursuer_topic(i, names.ODOM)]

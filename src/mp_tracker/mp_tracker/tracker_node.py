@@ -92,8 +92,10 @@ class TrackerNode(Node):
         self._noticed = -math.inf  # the newest notice's stamp
         self._served = -math.inf  # the newest detection's stamp at the last update
         if on_arrival:
-            self.create_subscription(Header, names.SIM_STEP_DONE, self._on_sim_step,
-                                     qos.LOCKSTEP)
+            self.create_subscription(
+                Header, names.SIM_STEP_DONE,
+                lambda data: self._on_sim_step(cv.message_fields(data, Header)), qos.LOCKSTEP,
+                raw=True)
         if self.gate is not None:
             self.gate.count_outputs(self._io.published)
         self._marker_pub = self.create_publisher(MarkerArray, names.TRACK_MARKERS,
