@@ -39,7 +39,7 @@ BAD_PARAMETERS = [
 
 # A name the node does not have, given to it on the command line (for every node, or for this
 # one by name): a typo, not a parameter to ignore. Known once the node has declared its own,
-# so among the lines it logs as it starts (and, the recorder, as it closes the bag it opened).
+# so among the lines it logs as it starts; the recorder removes the bag it had opened.
 UNKNOWN_PARAMETERS = [
     ('sim', ['-p', 'cmd_timout:=1.0'],
      "sim: error: parameter cmd_timout: unknown (did you mean 'cmd_timeout'?)"),
@@ -83,6 +83,8 @@ def test_an_unknown_parameter_is_refused_with_the_nearest_name(exe, args, expect
     assert proc.returncode == 2, proc.stderr
     errors = [line for line in proc.stderr.splitlines() if not line.startswith('[INFO]')]
     assert errors == [expected], proc.stderr
+    # Nothing left behind: a retry with the name mended must not find 'bag exists'.
+    assert not (tmp_path / 'bag').exists()
 
 
 @pytest.mark.parametrize('args, expected', BAD_ROS_ARGS, ids=[a[0] for a, _ in BAD_ROS_ARGS])

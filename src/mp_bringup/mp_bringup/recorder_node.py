@@ -19,6 +19,7 @@ import importlib
 import os
 from pathlib import Path
 import re
+import shutil
 import subprocess
 import sys
 from typing import Optional
@@ -188,6 +189,11 @@ class RecorderNode(Node):
                        for topic in self._subs
                        for i in self.get_publishers_info_by_topic(topic))
 
+    def discard(self) -> None:
+        """Close the bag, which has recorded nothing yet, and remove its folder."""
+        self.bag.close()
+        shutil.rmtree(self.bag.path, ignore_errors=True)
+
     def close(self) -> None:
         """Close the bag and log what it holds."""
         if not self.bag.closed:
@@ -201,7 +207,8 @@ class RecorderNode(Node):
 def main(args: Optional[list[str]] = None) -> int:
     """Record until Ctrl-C / SIGTERM, take what has already arrived, then close the bag."""
     return run(RecorderNode, 'recorder', args, on_exit=RecorderNode.close,
-               drain=lambda n: sum(n.bag.counts.values()), settled=RecorderNode.unpublished)
+               drain=lambda n: sum(n.bag.counts.values()), settled=RecorderNode.unpublished,
+               discard=RecorderNode.discard)
 
 
 if __name__ == '__main__':

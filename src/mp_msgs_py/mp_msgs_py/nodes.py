@@ -86,7 +86,8 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
         done: Optional[Callable[[N], bool]] = None,
         on_exit: Optional[Callable[[N], None]] = None,
         drain: Optional[Callable[[N], int]] = None,
-        settled: Optional[Callable[[N], bool]] = None) -> int:
+        settled: Optional[Callable[[N], bool]] = None,
+        discard: Optional[Callable[[N], None]] = None) -> int:
     """Create a node with ``make`` and spin it until SIGINT or SIGTERM, or ``done(node)``.
 
     A signal ends the spin between two callbacks (none is cut short), a second one at once
@@ -96,7 +97,9 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
     the count stops growing for ``DRAIN_QUIET`` wall seconds (at most ``DRAIN_LIMIT``), so
     that a recorder stopped right after the last publisher loses nothing. ``settled(node)``
     True (no publisher left to send more: a run's other nodes all stopped) ends it after
-    ``DRAIN_SETTLED`` seconds without a new message instead.
+    ``DRAIN_SETTLED`` seconds without a new message instead. ``discard(node)`` undoes what
+    making the node left behind (a recorder's new bag) when it is refused before it runs: a
+    ``-p`` name it does not have.
     """
     # A flag, not a threading.Event: a second SIGTERM (the kernel's, then the watcher's)
     # may run the handler inside the first one, and Event.set takes a lock it would hold.
@@ -138,6 +141,8 @@ def run(make: Callable[[], N], name: str, args: Optional[list[str]] = None,
         node = make()
         for given in command_line_parameters(argv, node.get_name()):
             if not node.has_parameter(given):
+                if discard is not None:
+                    discard(node)
                 raise ConfigError(given, unknown(given, sorted(node.get_parameters_by_prefix(''))))
         executor.add_node(node)
         # Never EventsExecutor.spin(): in rclpy 7.1.5 it stops taking messages.
