@@ -48,9 +48,8 @@ import threading
 import time
 from typing import Any, Collection, IO, Mapping, Optional, Sequence
 
-import yaml
-
 from mp_msgs_py.config import ConfigError, from_parameters, params_of, unknown
+from mp_msgs_py.parameter_text import rcl_value
 from mp_msgs_py.scenario import DEFAULT_SCENARIO, load_scenario, Scenario, ScenarioError
 
 RUN_MARKER = '.marco_polo_run'
@@ -188,7 +187,8 @@ def respawn_names(specs: list[NodeSpec], wanted: Sequence[str]) -> set[str]:
 def node_parameters(assignments: Sequence[str]) -> dict[str, dict[str, Any]]:
     """Return ``NODE.NAME=VALUE`` assignments as {node: {parameter: value}}, each checked.
 
-    A value is read as YAML, as ``--ros-args -p`` reads it; then it must be a parameter of
+    A value is read as ``--ros-args -p`` reads it (:func:`mp_msgs_py.parameter_text.rcl_value`:
+    ``1e3`` a float, ``y`` a bool); then it must be a parameter of
     that node's stage (:data:`mp_bringup.runner.STAGE_CONFIGS`) or of its node's transport
     (:class:`mp_sim.sim_node.SimNodeConfig`, :class:`mp_tracker.tracker_node.TrackerNodeConfig`),
     in its range. The values returned are the
@@ -212,8 +212,8 @@ def node_parameters(assignments: Sequence[str]) -> dict[str, dict[str, Any]]:
         if not sep or not dot or not name:
             raise ConfigError(text, 'expected NODE.NAME=VALUE, for example tracker.k_confirm=2')
         try:
-            raw.setdefault(node, {})[name] = yaml.safe_load(value) if value else ''
-        except yaml.YAMLError:
+            raw.setdefault(node, {})[name] = rcl_value(value) if value else ''
+        except ValueError:  # not one YAML value: the text itself (a node gets it quoted)
             raw.setdefault(node, {})[name] = value
     out: dict[str, dict[str, Any]] = {}
     for node, values in raw.items():
@@ -230,10 +230,6 @@ def node_parameters(assignments: Sequence[str]) -> dict[str, dict[str, Any]]:
             if owner is None:
                 raise ConfigError(f'{node}.{name}', unknown(name, [
                     n for c in classes for n, *_ in params_of(c) if n not in wired]))
-            kind = next(k for n, _, k, _ in params_of(owner) if n == name)
-            if kind is float and isinstance(value, str) and value.strip().lower().lstrip(
-                    '+-').lstrip('.') in ('nan', 'inf', 'infinity'):
-                value = float(value.strip().replace('.', ''))  # as rcl reads it: a float
             try:
                 config = from_parameters(owner, {name: value})
             except ConfigError as exc:
