@@ -29,7 +29,7 @@ def _fields(msg, view, path=''):
         assert isinstance(view, np.ndarray) and view.dtype == msg.dtype, path
         assert view.tobytes() == msg.tobytes(), path
     elif isinstance(msg, (list, tuple)) or type(msg).__name__ == 'array':
-        assert len(view) == len(msg), path
+        assert type(view) is type(msg) and len(view) == len(msg), (path, type(view))
         for i, (a, b) in enumerate(zip(msg, view)):
             _fields(a, b, f'{path}[{i}]')
     elif isinstance(msg, float):
@@ -172,10 +172,11 @@ def test_header_stamp_reads_any_message():
     assert cv.header_stamp(cv.serialized_message(serialize_message(odom), Odometry)) == 3.0
 
 
-@pytest.mark.parametrize('raw', [b'ab\x00cd', b'\xff\xfeok', b'caf\xc3\xa9', b'', b'\xc3'])
-def test_strings_another_writer_may_send_read_as_rclpy_reads_them(raw):
-    # rclpy's own writer never puts a NUL or bad UTF-8 in a string; another DDS writer may.
-    s = raw + b'\x00'
+@pytest.mark.parametrize('s', [b'ab\x00cd\x00', b'\xff\xfeok\x00', b'caf\xc3\xa9\x00', b'\x00',
+                               b'\xc3\x00', b'ab', b'abc', b'a\x00b', b'\x00\x00'])
+def test_strings_another_writer_may_send_read_as_rclpy_reads_them(s):
+    # rclpy's own writer ends a string with its one NUL, in UTF-8; another DDS writer may put
+    # a NUL inside, none at the end, or bytes that are not UTF-8.
     data = b'\x00\x01\x00\x00' + struct.pack('<iII', 1, 2, len(s)) + s
     data += b'\x00' * (-len(data) % 4)
     _fields(deserialize_message(data, Header), cdr.view(data, Header))

@@ -162,6 +162,7 @@ RUNTIME_ONLY = {'mp_bringup': dict.fromkeys(
 
 ROS_GLUE = {
     'mp_msgs_py/conversions.py': 'the codecs between the domain types and ROS messages',
+    'mp_msgs_py/cdr.py': 'reads the fields of serialized ROS messages, by message type',
     'mp_msgs_py/markers.py': 'builds visualization_msgs MarkerArrays for RViz',
     'mp_msgs_py/qos.py': "the contract's rclpy QoS profiles",
     'mp_msgs_py/lockstep.py': 'the lockstep gate waits on rclpy guard conditions',

@@ -18,7 +18,12 @@ TEXTS = ['1e3', '2e-3', '-1.5E+2', '017', '08', '0x1f', '-0x1F', 'y', 'N', 'yes'
          "'5'", '"1e3"', '!!str 5', "'true'", 'abc', '[1, 2]', '[1.5, 2e3]', '[a, b]',
          '[true, n]', '9223372036854775807', '9223372036854775808', '-9223372036854775808',
          '-9223372036854775809', '1_000', '0b101', '0o17', ' 5', 'true ', 'null', '~', '0x',
-         '1e', '--1', '1e3x']
+         '1e', '--1', '1e3x', '5\t', 'a\tb', '1e99999999', '-1e-99999999',
+         '0e99999999', '-0.0e-99999999', '0x1p99999999', '0x0p-99999999']
+# Texts rcl refuses (the node does not start): rcl_value raises, and the launcher then takes
+# the text as it is (a string, which a number parameter refuses).
+REFUSED = ['\ttrue', '[1, 2.5]', '[true, 1]', "[1, '2']", '[1, a]', '[]', ' ', '#c', '---', '|',
+           '>', '!!str']
 
 
 def _same(a, b) -> bool:
@@ -42,6 +47,17 @@ def test_every_text_reads_as_rcl_reads_it(ros_context):
         assert _same(rcl, rcl_value(text)), (text, rcl, rcl_value(text))
 
 
+@pytest.mark.ros
+def test_what_rcl_refuses_is_refused(ros_context):
+    from rclpy.node import Node
+    for text in REFUSED:
+        with pytest.raises(Exception):  # noqa: B017 (rcl's own error, whatever its type)
+            Node('probe', context=ros_context, cli_args=['--ros-args', '-p', f'p:={text}'],
+                 automatically_declare_parameters_from_overrides=True).get_parameter('p')
+        with pytest.raises(ValueError):
+            rcl_value(text)
+
+
 _NUMERIC = st.text(st.sampled_from('0123456789+-.eExXpPabcdfinINFtyAN '), max_size=10)
 
 
@@ -55,7 +71,9 @@ def test_any_number_like_text_reads_as_rcl_reads_it(ros_context, text):
     try:
         node = Node('probe', context=ros_context, cli_args=['--ros-args', '-p', f'p:={text}'],
                     automatically_declare_parameters_from_overrides=True)
-    except Exception:  # noqa: BLE001 (rcl refuses the text: so must we, or take it as text)
+    except Exception:  # noqa: BLE001 (rcl refuses the text: so must we)
+        with pytest.raises(ValueError):
+            rcl_value(text)
         return
     try:
         rcl = node.get_parameter('p').value

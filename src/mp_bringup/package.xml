@@ -21,7 +21,6 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
   <!-- rosbags (PyPI): the recorder writes bags without rosbag2_py -->
   <exec_depend>python3-rosbags-pip</exec_depend>
   <!-- the mission benchmark: intervals (scipy.stats), the bounds' geometry, progress bar,

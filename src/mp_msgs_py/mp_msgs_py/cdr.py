@@ -3,9 +3,10 @@
 A node's subscription to one of these types takes the serialized message (``raw=True``) and
 the decoders of :mod:`mp_msgs_py.conversions` read a :func:`view` of it: plain objects with
 the message's own attribute paths (``msg.pose.pose.position.x``) and the values rclpy would
-give (the same float64 to the bit, ``int``, ``str``, a float64 ``numpy`` array for a fixed
-double array). rclpy builds a Python object per nested message and converts every field
-(some 50 us for an Odometry on these machines); this reads them in a few struct calls.
+give, of its types (float64 to the bit, ``int``, ``str``, a float64 ``numpy`` array for a
+fixed double array, an ``array.array`` for ``int32[]``). rclpy builds a Python object per
+nested message and converts every field (some 50 us for an Odometry on these machines); this
+reads them in a few struct calls.
 
 The format is plain CDR (OMG DDS-XTypes XCDR version 1, which ROS 2's middlewares use for
 its types): a 4-byte encapsulation header, then each field aligned to its own size counted
@@ -15,7 +16,9 @@ other encapsulation, or bytes that do not parse, give None and the caller deseri
 message with rclpy (which then says what is wrong, as before).
 """
 
+from array import array
 import struct
+import sys
 from types import SimpleNamespace as _Fields
 from typing import Any, Callable, Optional
 
@@ -47,8 +50,9 @@ def _string(data: bytes, at: int) -> tuple[str, int]:
     (n,), at = _U32.unpack_from(data, at), at + 4
     if n == 0 or at + n > len(data):
         raise ValueError('string runs past the message')
-    raw = data[at:at + n - 1]
-    # rclpy reads a string up to its first NUL, as UTF-8 with replacement characters.
+    raw = data[at:at + n]
+    # rclpy reads a string up to its first NUL (its own writer ends it with one, another
+    # writer may not), as UTF-8 with replacement characters.
     cut = raw.find(0)
     return (raw if cut < 0 else raw[:cut]).decode('utf-8', 'replace'), at + n
 
@@ -136,8 +140,10 @@ def _read_int32_array(data: bytes) -> _Fields:
     (n,), at = _U32.unpack_from(data, at), at + 4
     if 4 * n > len(data) - at:
         raise ValueError('sequence runs past the message')
-    values = struct.unpack_from(f'<{n}i', data, at)
-    return _Fields(layout=_Fields(dim=dim, data_offset=offset), data=list(values))
+    values = array('i', data[at:at + 4 * n])  # rclpy's own type for an int32[] field
+    if sys.byteorder != 'little':
+        values.byteswap()
+    return _Fields(layout=_Fields(dim=dim, data_offset=offset), data=values)
 
 
 _READERS: dict[type, Callable[[bytes], _Fields]] = {

@@ -38,26 +38,35 @@ def rcl_value(text: str) -> Any:
     """Return the value rcl gives ``-p name:=text``: bool, int, float, str or a list of them.
 
     Raises:
-        ValueError: the text is not one YAML scalar or flow sequence of scalars.
+        ValueError: rcl refuses the text too: not one YAML scalar or non-empty flow sequence
+            of scalars of one type, or no value at all (``''``, a comment).
 
     """
     try:
         events = list(yaml.parse(text))
     except yaml.YAMLError as exc:
+        if '\t' in text and text.lstrip(' ')[:1] not in ('\t', '[', '{', '"', "'", ''):
+            # PyYAML refuses a tab in a plain scalar, libyaml takes one after its start (and
+            # strips it at the end, as any blank).
+            return _scalar(yaml.ScalarEvent(None, None, (True, False), text.strip(' \t')))
         raise ValueError(f'{text!r} is not a YAML value: {exc}') from None
     body = [e for e in events if not isinstance(
         e, (yaml.StreamStartEvent, yaml.StreamEndEvent, yaml.DocumentStartEvent,
             yaml.DocumentEndEvent))]
-    if not body:
-        return ''
-    if isinstance(body[0], yaml.SequenceStartEvent) and isinstance(body[-1],
-                                                                   yaml.SequenceEndEvent):
-        items = body[1:-1]
-        if all(isinstance(e, yaml.ScalarEvent) for e in items):
-            return [_scalar(e) for e in items]
-    elif len(body) == 1 and isinstance(body[0], yaml.ScalarEvent):
+    if len(body) > 2 and isinstance(body[0], yaml.SequenceStartEvent) and isinstance(
+            body[-1], yaml.SequenceEndEvent) and all(_given(e) for e in body[1:-1]):
+        values = [_scalar(e) for e in body[1:-1]]
+        if len({type(v) for v in values}) > 1:
+            raise ValueError(f'{text!r}: the items of a list parameter are of one type')
+        return values
+    if len(body) == 1 and _given(body[0]):
         return _scalar(body[0])
-    raise ValueError(f'{text!r}: a parameter value is a scalar or a list of scalars')
+    raise ValueError(f'{text!r}: a parameter value is a scalar or a non-empty list of scalars')
+
+
+def _given(event: yaml.Event) -> bool:
+    """Return whether ``event`` is a scalar with a value (rcl refuses an empty plain one)."""
+    return isinstance(event, yaml.ScalarEvent) and bool(event.value or event.style in ("'", '"'))
 
 
 def _scalar(event: yaml.ScalarEvent) -> Any:
@@ -98,6 +107,18 @@ def strtod(text: str) -> Any:
         stripped = text.strip()
         return float('nan') if 'nan' in stripped.lower() else float(stripped)
     hex_match = _HEX.fullmatch(text)
+    decimal = _DECIMAL.fullmatch(text)
+    if hex_match is not None or decimal is not None:
+        # An exponent beyond any double's (and its digits') is out of range, unless the
+        # mantissa is zero: decided here, as exact arithmetic on it would take forever.
+        mantissa, exponent = (hex_match.group(2), hex_match.group(3)) if hex_match else \
+            decimal.groups()
+        digits = sum(c != '.' for c in mantissa)
+        power = abs(int(exponent[1:])) if exponent else 0
+        if power > (1100 + 4 * digits if hex_match else 400 + digits):
+            if any(c not in '0.' for c in mantissa):
+                return None
+            return -0.0 if text.strip().startswith('-') else 0.0
     if hex_match is not None:
         sign, mantissa, exponent = hex_match.groups()
         whole, _, fraction = mantissa.partition('.')
@@ -107,7 +128,7 @@ def strtod(text: str) -> Any:
             number = float.fromhex(f'{sign}0x{mantissa}{exponent or "p0"}')
         except OverflowError:
             return None
-    elif _DECIMAL.fullmatch(text):
+    elif decimal is not None:
         exact = Fraction(text.strip())
         number = float(text.strip())  # (inf when it overflows)
     else:
