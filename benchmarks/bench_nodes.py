@@ -17,7 +17,9 @@ commit this work started from), each on its own ``PYTHONPATH`` and ROS domain.
   at once), the detection caused a decision: the planner's first one (``planner/status``)
   arriving after that update; then the first ``cmd_vel`` of any pursuer arriving after that
   decision. Printed also over every detection (most cause no decision: the next one is
-  then the 1 Hz replan). The legs are printed too:
+  then the 1 Hz replan). With ``--repeats``, that many runs of each tree, alternated, their
+  chains pooled (one run has only a dozen detections that cause a decision). The legs are
+  printed too:
   tracker (held to its ``update_rate`` grid), planner (replans at ``replan_rate`` or on an
   event), pursuit (its control timer), so what the cadences add is told apart from what
   the transport adds; and, before them, ``sim``: from the arrival of the step's ``/clock``
@@ -325,36 +327,49 @@ def _pct(values: list[float], q: float) -> float:
     return s[min(len(s) - 1, int(q * len(s)))]
 
 
-def figure_latency(base: Path, folder: Path, duration: float) -> None:
-    """Print the detection -> cmd_vel chain's legs and total for both trees."""
+def figure_latency(base: Path, folder: Path, duration: float, repeats: int = 1) -> None:
+    """Print the detection -> cmd_vel chain's legs and total for both trees.
+
+    ``repeats`` runs of each tree, alternated; each run's chains are found on its own, then
+    pooled (a run has only a dozen detections that cause a decision).
+    """
     scenario = scenario_file(folder, 'latency', duration)
-    rows = {}
-    for tag, tree in (('base', base), ('this', ROOT)):
-        domain = next(_domains)
-        env = tree_env(tree, domain)
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        probe = Probe(domain, 5)
-        out = folder / f'latency-{tag}'
-        cmd = [str(BIN / 'marco_polo'), '--scenario', str(scenario), '--output', str(out),
-               '--no-animation', '--no-lockstep', '--real-time-factor', '1',
-               '--time-limit', f'{duration + 300:g}']
-        with open(out.with_suffix('.log'), 'w') as log:
-            code = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env).returncode
-        probe.close()
-        rows[tag] = (code, probe.seen)
+    runs: dict[str, list[tuple[int, list]]] = {'base': [], 'this': []}
+    for k in range(repeats):
+        for tag, tree in (('base', base), ('this', ROOT)):
+            domain = next(_domains)
+            env = tree_env(tree, domain)
+            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+            probe = Probe(domain, 5)
+            out = folder / f'latency-{tag}-{k}'
+            cmd = [str(BIN / 'marco_polo'), '--scenario', str(scenario), '--output', str(out),
+                   '--no-animation', '--no-lockstep', '--real-time-factor', '1',
+                   '--time-limit', f'{duration + 300:g}']
+            with open(out.with_suffix('.log'), 'w') as log:
+                code = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                      env=env).returncode
+            probe.close()
+            runs[tag].append((code, probe.seen))
     for caused in (True, False):
         which = ('detections whose update changed the event counts' if caused else
                  'every detection')
         print(f'detection -> reacting cmd_vel, free-running at 1x, {duration:g} s of the '
-              f'default scenario, {which} (ms: median / p99; n):')
-        legs_of = {tag: chain_latencies(seen, caused) for tag, (_, seen) in rows.items()}
+              f'default scenario, {repeats} run(s) of each tree, {which} '
+              '(ms: median / p99; n):')
+        legs_of = {}
+        for tag, tag_runs in runs.items():
+            legs_of[tag] = {}
+            for _, seen in tag_runs:
+                for leg, values in chain_latencies(seen, caused).items():
+                    legs_of[tag].setdefault(leg, []).extend(values)
         for leg in ('sim', 'tracker', 'planner', 'pursuit', 'total', 'to tracks', 'from step'):
             cells = []
             for tag in ('base', 'this'):
-                v = legs_of[tag][leg]
+                v = legs_of[tag].get(leg, [])
+                codes = sorted({code for code, _ in runs[tag]})
                 cells.append(f'{tag} {1e3 * statistics.median(v):.1f} / '
                              f'{1e3 * _pct(v, 0.99):.1f} (n {len(v)})' if v else
-                             f'{tag} - (exit {rows[tag][0]})')
+                             f'{tag} - (exit {codes})')
             print(f'  {leg:9s} ' + ';  '.join(cells))
 
 
@@ -433,7 +448,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         if 'scale' in figures:
             figure_rtf(base, folder, args.repeats, True, args.scale_duration)
         if 'latency' in figures:
-            figure_latency(base, folder, args.latency_duration)
+            figure_latency(base, folder, args.latency_duration, args.repeats)
         if 'memory' in figures:
             figure_memory(folder, args.memory_duration, args.memory_period,
                           args.memory_arrivals)
