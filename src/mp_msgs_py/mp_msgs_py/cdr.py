@@ -58,8 +58,9 @@ def _string(data: bytes, at: int) -> tuple[str, int]:
 
 
 def _header(data: bytes, at: int) -> tuple[_Fields, int]:
-    sec, nanosec = _STAMP.unpack_from(data, _align(at, 4))
-    frame_id, at = _string(data, _align(at, 4) + 8)
+    at = _align(at, 4)
+    sec, nanosec = _STAMP.unpack_from(data, at)
+    frame_id, at = _string(data, at + 8)
     return _Fields(stamp=_Fields(sec=sec, nanosec=nanosec), frame_id=frame_id), at
 
 

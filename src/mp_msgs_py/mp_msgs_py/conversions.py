@@ -138,7 +138,7 @@ def serialized_message(data: bytes, msg_type: type) -> Deferred:
 
 def message_fields(data: bytes, msg_type: type) -> Any:
     """Return the fields of a message taken serialized, read off its bytes if cdr can."""
-    return Deferred(deserialized, data, msg_type).fields
+    return serialized_message(data, msg_type).fields
 
 
 def build(encoder: Callable[..., Any], *args: Any) -> Any:

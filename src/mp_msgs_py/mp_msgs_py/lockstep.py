@@ -64,10 +64,7 @@ class StepGate:
         self._held: Optional[tuple[float, dict[str, int]]] = None
         self._last: Optional[float] = None
         self._done_pub = node.create_publisher(Header, done, qos.LOCKSTEP) if done else None
-        # Taken serialized: a notice's two fields are read off its bytes.
-        node.create_subscription(
-            Header, upstream, lambda data: self._on_upstream(cv.message_fields(data, Header)),
-            qos.LOCKSTEP, raw=True)
+        notice_subscription(node, upstream, self._on_upstream)
         # Made at the first look, once the executor is known (an EventsExecutor refuses one).
         self._guard = None
 
@@ -197,6 +194,17 @@ class StepGate:
             self._done_pub.publish(self._last_done)
         if self._after is not None:
             self._after(t)
+
+
+def notice_subscription(node: Node, topic: str, callback: Callable[[Any], None]) -> Any:
+    """Subscribe ``callback`` to the ``std_msgs/Header`` notices on ``topic`` (lockstep QoS).
+
+    Taken serialized: ``callback`` gets the notice's fields (``stamp``, ``frame_id``) read off
+    its bytes (:func:`mp_msgs_py.conversions.message_fields`), not an rclpy message.
+    """
+    return node.create_subscription(
+        Header, topic, lambda data: callback(cv.message_fields(data, Header)), qos.LOCKSTEP,
+        raw=True)
 
 
 def counted_by(gate: Optional[StepGate]) -> Callable[..., Callable]:

@@ -28,7 +28,7 @@ from visualization_msgs.msg import MarkerArray
 
 from mp_msgs_py import conversions as cv, names, qos
 from mp_msgs_py.config import ConfigError, param, StageConfig
-from mp_msgs_py.lockstep import StepMaster
+from mp_msgs_py.lockstep import notice_subscription, StepMaster
 from mp_msgs_py.markers import robots_markers, world_markers
 from mp_msgs_py.nodes import ConfigurationError, run
 from mp_msgs_py.parameters import declare_config
@@ -143,10 +143,8 @@ class SimNode(Node):
         self._recorder_missing: list[str] = []
         self._flow_since: Optional[float] = None
         self.flow_timeouts = 0
-        self._progress_sub = self.create_subscription(
-            Header, names.RECORDER_PROGRESS,
-            lambda data: self._on_recorder_progress(cv.message_fields(data, Header)),
-            qos.LOCKSTEP, raw=True)
+        self._progress_sub = notice_subscription(self, names.RECORDER_PROGRESS,
+                                                 self._on_recorder_progress)
         self._all_pubs = [*self._io.publishers.values(), self._world_pub, self._marker_pub]
         self._poses_pub = self._io.publishers[names.PURSUER_POSES]
         self._odom_pubs = [self._io.publishers[names.pursuer_topic(i, names.ODOM)]

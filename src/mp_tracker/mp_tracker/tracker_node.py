@@ -32,7 +32,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from mp_msgs_py import conversions as cv, names, qos
 from mp_msgs_py.config import param, StageConfig
 from mp_msgs_py.hypothesis import hypothesis_band
-from mp_msgs_py.lockstep import counted_by, parse_manifest, StepGate
+from mp_msgs_py.lockstep import counted_by, notice_subscription, parse_manifest, StepGate
 from mp_msgs_py.nodes import keep_clock, run
 from mp_msgs_py.parameters import declare_config
 from mp_msgs_py.ports import connect
@@ -92,10 +92,7 @@ class TrackerNode(Node):
         self._noticed = -math.inf  # the newest notice's stamp
         self._served = -math.inf  # the newest detection's stamp at the last update
         if on_arrival:
-            self.create_subscription(
-                Header, names.SIM_STEP_DONE,
-                lambda data: self._on_sim_step(cv.message_fields(data, Header)), qos.LOCKSTEP,
-                raw=True)
+            notice_subscription(self, names.SIM_STEP_DONE, self._on_sim_step)
         if self.gate is not None:
             self.gate.count_outputs(self._io.published)
         self._marker_pub = self.create_publisher(MarkerArray, names.TRACK_MARKERS,
