@@ -27,13 +27,15 @@ commit this work started from), each on its own ``PYTHONPATH`` and ROS domain.
   that ``/clock`` to the tracker's update, and ``from step``, the whole chain from that
   ``/clock`` to the ``cmd_vel``: these do not depend on where among the step's messages the
   sim puts the detections.
+- ``startup`` (not in the default list): the wall of a 1 s lockstep run, start-up, the run
+  and its report, and how long the sim held its first step and why (its log).
 - ``memory``: the RSS of every node (psutil), sampled every few wall seconds over a
   ``--memory-duration`` lockstep run of the default map with targets arriving all the run
   long (``--memory-arrivals`` per second, the soak's rate) (this tree only): first sample after
   the warm-up (10 % of the run) against the last, per node, and the CPU seconds each node
   used (where the time goes).
 
-Usage: ``python benchmarks/bench_nodes.py [--figures lockstep,scale,latency,memory]``.
+Usage: ``python benchmarks/bench_nodes.py [--figures startup,lockstep,scale,latency,memory]``.
 """
 
 import argparse
@@ -213,6 +215,35 @@ def figure_rtf(base: Path, folder: Path, repeats: int, scale: bool, duration: fl
     ratio = f'{t / b:.2f}' if b and t else '-'
     print(f'{label}, lockstep, real-time factor: base {_fmt(b)}, this {_fmt(t)}, '
           f'this/base {ratio}')
+
+
+_STARTED = re.compile(r'\[sim\s*\] \[INFO\] \[[\d.]+\] \[sim\]: starting after (?P<s>[\d.]+) s: '
+                      r'(?P<rule>.*)')
+
+
+def figure_startup(base: Path, folder: Path, repeats: int) -> None:
+    """Print the wall of a 1 s lockstep run of both trees: start-up, the run, its report.
+
+    The sim's own count of its wait (from its node's creation to the first step) where it
+    logs one, and by which rule it started.
+    """
+    scenario = scenario_file(folder, 'startup', 1.0)
+    walls: dict = {'base': [], 'this': []}
+    for k in range(repeats):
+        trees = (('base', base), ('this', ROOT))
+        for tag, tree in (trees if k % 2 == 0 else trees[::-1]):
+            run = Run(tree, scenario, folder / f'startup-{tag}-{k}')
+            if not run.ok:
+                print(f'    startup-{tag}: a run failed or was degraded (exit {run.code})')
+                continue
+            walls[tag].append(run.wall)
+            m = _STARTED.search(run.log)
+            print(f'    startup-{tag}: {run.wall:.2f} s' + (
+                f'; the sim waited {m["s"]} s: {m["rule"][:120]}' if m else ''), flush=True)
+    b, t = (statistics.median(walls[tag]) if walls[tag] else None for tag in ('base', 'this'))
+    ratio = f'{b / t:.2f}x faster' if b and t else '-'
+    print(f'a 1 s run in lockstep, start-up and report included (medians of {repeats}): base '
+          f'{_fmt(b, " s")}, this {_fmt(t, " s")}: {ratio}')
 
 
 class Probe:
@@ -443,6 +474,8 @@ def main(argv: Optional[list[str]] = None) -> int:
         folder = Path(tmp)
         print(f'this tree: {ROOT} (HEAD {_head(ROOT)}, uncommitted changes included); base: '
               f'{args.base}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores')
+        if 'startup' in figures:
+            figure_startup(base, folder, args.repeats)
         if 'lockstep' in figures:
             figure_rtf(base, folder, args.repeats, False, 120.0)
         if 'scale' in figures:

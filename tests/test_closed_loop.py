@@ -7,11 +7,13 @@ mode changes, the same trajectories.
 """
 
 from pathlib import Path
+import re
 import subprocess
 
 from conftest import BIN, next_domain, subprocess_env
 import numpy as np
 import pytest
+from rosbags.highlevel import AnyReader
 import yaml
 
 from mp_bringup.bag import summarize
@@ -19,6 +21,7 @@ from mp_bringup.run_data import attribute_detections, detection_events, load_run
 from mp_bringup.runner import run_in_process
 from mp_msgs_py import names
 from mp_msgs_py.scenario import load_scenario, scenario_path
+from mp_msgs_py.startup import report_from_msg, unmatched, WRITER
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -32,6 +35,9 @@ def launch(tmp: Path, scenario: str) -> tuple[subprocess.CompletedProcess, Path]
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
     sim_log = (out / 'logs' / 'sim.log').read_text()
     assert ', 0 lockstep timeouts' in sim_log, sim_log[-2000:]
+    # Started on the nodes' reports that every endpoint matched, not on the graph's settle.
+    assert re.search(r'starting after [0-9.]+ s: every endpoint of the 9 nodes matched',
+                     sim_log), sim_log[:3000]
     return proc, out
 
 
@@ -136,6 +142,16 @@ def test_the_bag_holds_every_topic(paper_run):
         names.PLAN, names.MODE, names.TARGET, names.INTERCEPT_POINT, names.INTERCEPT_PATH)]
     missing = [t for t in system + per_pursuer if t not in topics]
     assert not missing
+    # Every node's reports of its matched endpoints, read back by rosbags: the last of each
+    # holds the whole run matched.
+    with AnyReader([out / 'bag']) as reader:
+        reports = dict(report_from_msg(reader.deserialize(raw, c.msgtype)) for c, _, raw in
+                       reader.messages([c for c in reader.connections
+                                        if c.topic == f'/{names.STARTUP_MATCHES}']))
+    assert sorted(reports) == sorted(['/recorder', '/tracker', '/planner', *(
+        f'/{names.pursuer_namespace(i)}/pursuit' for i in range(len(sc.pursuers)))])
+    assert reports['/planner'][WRITER, f'/{names.pursuer_topic(0, names.PLAN)}'] == (2,)
+    assert unmatched(reports) == []
     # One message per step on the lockstep topics, from the first step to the last.
     for topic in (names.CLOCK, f'/{names.SIM_STEP_DONE}', f'/{names.TRACKER_STEP_DONE}',
                   f'/{names.PLANNER_STEP_DONE}', f'/{names.PURSUER_POSES}',

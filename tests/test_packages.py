@@ -166,6 +166,7 @@ ROS_GLUE = {
     'mp_msgs_py/markers.py': 'builds visualization_msgs MarkerArrays for RViz',
     'mp_msgs_py/qos.py': "the contract's rclpy QoS profiles",
     'mp_msgs_py/lockstep.py': 'the lockstep gate waits on rclpy guard conditions',
+    'mp_msgs_py/startup.py': "reports a node's matched endpoints (rclpy) as DiagnosticStatus",
     'mp_msgs_py/nodes.py': "every node's main loop (rclpy init, executor, shutdown)",
     'mp_msgs_py/parameters.py': 'declares ROS parameters (rcl_interfaces descriptors)',
     'mp_bringup/launcher.py': 'finds node executables in the ament index, as ros2 run does, '

@@ -44,6 +44,7 @@ from mp_msgs_py import names, qos
 from mp_msgs_py.config import ConfigError
 from mp_msgs_py.nodes import float_range, keep_clock, run, when_stuck
 from mp_msgs_py.qos import contract_profile
+from mp_msgs_py.startup import MatchReporter
 
 
 def message_class(type_name: str) -> type:
@@ -113,6 +114,8 @@ class RecorderNode(Node):
         # How far the bag has got, for a sim that must not run ahead of it.
         self._progress_pub = self.create_publisher(Header, names.RECORDER_PROGRESS,
                                                    qos.LOCKSTEP)
+        # Whom its subscriptions have matched, for a lockstep sim's start (until it starts).
+        self._reporter = MatchReporter(self)
         self._timer = self.create_timer(self.get_parameter('discovery_period').value,
                                         self._on_discover,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -179,7 +182,8 @@ class RecorderNode(Node):
     def _on_message(self, topic: str, data: bytes) -> None:
         self.bag.write(topic, self.get_clock().now().nanoseconds, data)
         if topic.endswith(f'/{names.SIM_STEP_DONE}'):
-            # The sim's last message of a step: the bag has the step.
+            # The sim's last message of a step: the bag has the step (and the sim started).
+            self._reporter.stop()
             self._progress_pub.publish(Header(stamp=deserialize_message(data, Header).stamp))
 
     def unpublished(self) -> bool:

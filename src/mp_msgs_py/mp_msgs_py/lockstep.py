@@ -35,6 +35,7 @@ from rclpy.node import Node
 from std_msgs.msg import Header
 
 from mp_msgs_py import conversions as cv, qos
+from mp_msgs_py.startup import MatchReporter
 
 
 class StepGate:
@@ -65,6 +66,8 @@ class StepGate:
         self._last: Optional[float] = None
         self._done_pub = node.create_publisher(Header, done, qos.LOCKSTEP) if done else None
         notice_subscription(node, upstream, self._on_upstream)
+        # Whom this node's endpoints have matched, for the sim's start (until the first step).
+        self.reporter = MatchReporter(node)
         # Made at the first look, once the executor is known (an EventsExecutor refuses one).
         self._guard = None
 
@@ -185,6 +188,7 @@ class StepGate:
         self._on_step(t)
         self._since.clear()
         self.steps_run += 1
+        self.reporter.stop()
         if self._done_pub is not None:
             counts = Counter(manifest)
             if self._outputs is not None:

@@ -52,6 +52,11 @@ RECORDER_PROGRESS = 'recorder/progress'
 within a few steps of it when it records, so that no writer's history overflows ahead of
 the bag."""
 
+STARTUP_MATCHES = 'startup/matches'
+"""diagnostic_msgs/DiagnosticStatus, latched, one per node (``name`` its fully qualified
+name): the node's endpoints on the run's topics and how many peers each has matched
+(:mod:`mp_msgs_py.startup`); a lockstep sim starts once they all have."""
+
 MAP_FRAME = 'map'
 PURSUER_PREFIX = 'pursuer_'
 TARGET_PREFIX = 'target_'
@@ -101,6 +106,20 @@ def parse_indexed(name: str, prefix: str) -> int:
     if not head.startswith(prefix) or not head[len(prefix):].isdigit():
         raise ValueError(f'{name!r} is not of the form {prefix}<index>')
     return int(head[len(prefix):])
+
+
+def run_namespace(node_namespace: str) -> str:
+    """Return the namespace of the run a node is in: its own, or a pursuer's (pursuit) parent.
+
+    Ends with ``/`` (``/``, ``/run_1/``): a run topic's full name is this and its relative
+    name.
+    """
+    head, _, last = node_namespace.rstrip('/').rpartition('/')
+    try:
+        parse_indexed(last, PURSUER_PREFIX)
+    except ValueError:
+        return node_namespace.rstrip('/') + '/'
+    return head + '/'
 
 
 def system_topic(node_namespace: str, topic: str) -> str:

@@ -34,6 +34,16 @@ LATCHED_STATE = QoSProfile(
 )
 """World, plans, assignments: the last value is what matters, late joiners get it."""
 
+LATCHED_FROM_MANY = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+"""A reader of a topic :data:`LATCHED_STATE` from many writers (``startup/matches``): a
+reader keeps its last messages over all writers, so a depth of 1 would drop one node's
+report when another's came before it was taken."""
+
 COMMAND = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=10,
@@ -84,7 +94,7 @@ _SYSTEM = {
     names.PLAN_MARKERS: SENSOR_STREAM, names.PLANNER_STATUS: EVENTS,
     names.SIM_STEP_DONE: LOCKSTEP,
     names.TRACKER_STEP_DONE: LOCKSTEP, names.PLANNER_STEP_DONE: LOCKSTEP,
-    names.RECORDER_PROGRESS: LOCKSTEP}
+    names.RECORDER_PROGRESS: LOCKSTEP, names.STARTUP_MATCHES: LATCHED_STATE}
 _ABSOLUTE = {names.CLOCK: CLOCK, names.PARAMETER_EVENTS: qos_profile_parameter_events}
 _PURSUER_TOPIC = re.compile(rf'(?:^|/){names.PURSUER_PREFIX}\d+/(?P<leaf>.+)$')
 _PURSUER_LEAF = re.compile(rf'{names.PURSUER_PREFIX}\d+/(?P<leaf>[^/]+)')

@@ -20,13 +20,14 @@ import sys
 import time
 from typing import Optional
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
-from mp_msgs_py import conversions as cv, names, qos
+from mp_msgs_py import conversions as cv, names, qos, startup
 from mp_msgs_py.config import ConfigError, param, StageConfig
 from mp_msgs_py.lockstep import notice_subscription, StepMaster
 from mp_msgs_py.markers import robots_markers, world_markers
@@ -38,7 +39,12 @@ from mp_sim.ports import SimPorts
 from mp_sim.stage import SimConfig
 
 STAGE_SETTLE = 2.0
-"""Wall seconds the graph must stay complete and unchanged before the first step."""
+"""Wall seconds the graph must stay complete and unchanged before the first step, unless
+the nodes' reports show every endpoint matched (a node on the run's topics that does not
+report: a relay, a tool listening in)."""
+READY_SETTLE = 0.25
+"""The same, once every node of the run has reported all its endpoints matched
+(:mod:`mp_msgs_py.startup`): a few of their reporting periods."""
 RECORDER_LOOK = 0.1
 """Wall seconds between looks, before the first step, at which topics the recorder reads."""
 FLOW_STEPS = 20
@@ -69,7 +75,9 @@ class SimNodeConfig(StageConfig):
         high=1000)
     wait_for_stages: bool = param(
         False, 'Hold the first step until the lockstep stages after the sim (the '
-        'tracker/step_done and planner/step_done publishers) are there')
+        'tracker/step_done and planner/step_done publishers) are there and, as every node on '
+        "the run's topics reports on startup/matches, all endpoints have matched (else until "
+        'the graph stays unchanged for 2 s)')
     wait_for_subscribers: bool = param(
         False, 'Hold the first step until every topic of the sim has a subscriber (a '
         'recorder), every cmd_vel one besides the sim, and the recorder (the publisher of '
@@ -137,6 +145,14 @@ class SimNode(Node):
                                                        qos.LOCKSTEP, raw=True)
                               for topic in (names.TRACKER_STEP_DONE, names.PLANNER_STEP_DONE)]
         self._stages_seen = 0.0  # since when the graph has been complete and unchanged
+        # The nodes' reports of whom their endpoints matched (by node), and the last look.
+        self._matches: dict[str, startup.Endpoints] = {}
+        self._matches_version = 0
+        self._matches_sub = self.create_subscription(
+            DiagnosticStatus, names.STARTUP_MATCHES, self._on_matches, qos.LATCHED_FROM_MANY)
+        self._matches_looked = -math.inf
+        self._unconfirmed: list[str] = ['no look yet']
+        self._start_rule = ''
         self._graph_seen: tuple = ()
         self._recorded_steps = -1  # the last step the recorder wrote
         self._recorder_looked = -math.inf
@@ -231,7 +247,7 @@ class SimNode(Node):
             readers = expected + 1 + (self._progress_sub.get_publisher_count() > 0)
             graph = (tuple(p.get_subscription_count() for p in self._all_pubs),
                      tuple(p.get_publisher_count() for p in self._stage_probes),
-                     len(self._controllers()), cmd_readers)
+                     len(self._controllers()), cmd_readers, self._matches_version)
             if absent or self._done_pub.get_subscription_count() == 0:
                 missing.append(f'lockstep stages ({", ".join(absent) or names.SIM_STEP_DONE})')
             elif len(set(odom)) > 1:
@@ -243,9 +259,17 @@ class SimNode(Node):
                                f'{self._poses_pub.get_subscription_count()})')
             if missing or graph != self._graph_seen:
                 self._graph_seen, self._stages_seen = graph, now
-            if now - self._stages_seen < STAGE_SETTLE:
-                # A lost first notice or odometry would stall the chain: let discovery end.
-                missing.append(f'the graph to stay unchanged for {STAGE_SETTLE:g} s')
+            # A lost first notice or odometry would stall the chain: let discovery end, which
+            # the nodes' reports of their matched endpoints tell, else a while of no change.
+            unconfirmed = missing or self._unmatched(now)
+            settle = STAGE_SETTLE if unconfirmed else READY_SETTLE
+            if now - self._stages_seen < settle:
+                missing.append(f'the graph to stay unchanged for {settle:g} s')
+            self._start_rule = (
+                f'the graph unchanged for {settle:g} s, without the reports that every '
+                f'endpoint matched ({"; ".join(unconfirmed[:3])})' if unconfirmed else
+                f'every endpoint of the {len(self._matches) + 1} nodes matched, as they '
+                'reported')
         if self.cfg.wait_for_subscribers:
             idle = [p.topic_name for p in self._all_pubs if p.get_subscription_count() == 0]
             # The commands too, that controllers publish from the first step on: a reader
@@ -265,11 +289,53 @@ class SimNode(Node):
         if missing:
             self.get_logger().warn(f'starting without {" and ".join(missing)}: start_timeout '
                                    'passed')
+        elif self.cfg.wait_for_stages:
+            self.get_logger().info(f'starting after {now - self._created:.2f} s: '
+                                   f'{self._start_rule}')
         self._started = True
         self._wall_start, self._steps_at_start = now, self.world.steps
         # The state at t = 0, once everyone listens: controllers answer it in lockstep.
         self._publish_state(self.ports.start())
         return True
+
+    def _on_matches(self, msg: DiagnosticStatus) -> None:
+        try:
+            name, table = startup.report_from_msg(msg)
+        except ValueError as exc:
+            self.get_logger().warn(f'{names.STARTUP_MATCHES}: report ignored: {exc}',
+                                   throttle_duration_sec=5.0)
+            return
+        if self._matches.get(name) != table:
+            self._matches[name] = table
+            self._matches_version += 1
+
+    def _unmatched(self, now: float) -> list[str]:
+        """Return why the reports do not show every endpoint of the run matched (empty: they do).
+
+        Every node with an endpoint on a topic of the reports (or of the sim's own) must
+        have reported, the reports must hold as many endpoints on each topic as the graph
+        (none newer than a report: the recorder subscribes as it discovers), and all must
+        have matched their peers (:func:`startup.unmatched`). Graph queries per topic:
+        looked at every RECORDER_LOOK s at most.
+        """
+        if now - self._matches_looked < RECORDER_LOOK:
+            return self._unconfirmed
+        self._matches_looked = now
+        reports = {**self._matches, self.get_fully_qualified_name(): startup.endpoints(self)}
+        present = set()
+        lag = []
+        reported = startup.endpoint_counts(reports)
+        for topic in sorted({topic for table in reports.values() for _, topic in table}):
+            for kind, infos in ((startup.WRITER, self.get_publishers_info_by_topic(topic)),
+                                (startup.READER, self.get_subscriptions_info_by_topic(topic))):
+                present.update(startup.node_name(i.node_namespace, i.node_name) for i in infos)
+                if len(infos) != reported[kind, topic]:
+                    lag.append(f'{kind}s on {topic}: {len(infos)} on the graph, '
+                               f'{reported[kind, topic]} reported')
+        silent = sorted(present - reports.keys())
+        self._unconfirmed = [f'no report from {", ".join(silent)}'] if silent else \
+            lag + startup.unmatched(reports)
+        return self._unconfirmed
 
     def _step_while_ready(self) -> None:
         """Step as far as pacing and lockstep allow, for at most 20 ms of wall time."""
