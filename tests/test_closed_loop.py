@@ -143,12 +143,12 @@ def test_the_bag_holds_every_topic(paper_run):
     missing = [t for t in system + per_pursuer if t not in topics]
     assert not missing
     # Every node's reports of its matched endpoints, read back by rosbags: the last of each
-    # holds the whole run matched.
+    # (at its first step) holds the whole run matched, exactly.
     with AnyReader([out / 'bag']) as reader:
         reports = dict(report_from_msg(reader.deserialize(raw, c.msgtype)) for c, _, raw in
                        reader.messages([c for c in reader.connections
                                         if c.topic == f'/{names.STARTUP_MATCHES}']))
-    assert sorted(reports) == sorted(['/recorder', '/tracker', '/planner', *(
+    assert sorted(reports) == sorted(['/sim', '/recorder', '/tracker', '/planner', *(
         f'/{names.pursuer_namespace(i)}/pursuit' for i in range(len(sc.pursuers)))])
     assert reports['/planner'][WRITER, f'/{names.pursuer_topic(0, names.PLAN)}'] == (2,)
     assert unmatched(reports) == []

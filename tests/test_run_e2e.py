@@ -124,7 +124,8 @@ def test_bag_records_the_publishers_qos_and_type_hashes(paper_run, ros_context, 
         with open(path, 'rb') as f:  # the mcap package's reader, independently of rosbags
             in_mcap.update({c.topic: dict(c.metadata)
                             for c in make_reader(f).get_summary().channels.values()})
-    own = sorted(t for t in profiles if t != '/parameter_events')  # every node has that one
+    # Every node has these two (rclpy's own; the start-up reports of mp_msgs_py.startup).
+    own = sorted(t for t in profiles if t not in ('/parameter_events', '/startup/matches'))
     assert len(own) > 20 and set(own) <= set(in_yaml) and set(own) <= set(in_mcap)
     for topic in own:
         offered = in_yaml[topic]['offered_qos_profiles']
@@ -147,6 +148,9 @@ def test_bag_records_the_publishers_qos_and_type_hashes(paper_run, ros_context, 
     # rclpy's own topic, one profile per publisher found when the recorder subscribed.
     events = in_yaml['/parameter_events']['offered_qos_profiles']
     assert events and all(o['depth'] == profiles['/parameter_events'][0].depth for o in events)
+    reports = in_yaml['/startup/matches']['offered_qos_profiles']
+    assert reports and all((o['durability'], o['depth']) == ('transient_local', 1)
+                           for o in reports)
 
 
 def test_bag_matches_the_world_run_in_process(paper_run):

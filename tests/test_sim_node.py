@@ -197,7 +197,7 @@ def test_a_recording_sim_starts_once_the_recorder_reads_every_topic_of_the_run(r
         Parameter('wait_for_subscribers', value=True), Parameter('marker_rate', value=0.0)])
     recorder = Node('recorder', context=ros_context)
     recorder.create_publisher(Header, names.RECORDER_PROGRESS, qos.LOCKSTEP)
-    for topic in [*sim._all_pubs, sim.master.publisher]:
+    for topic in [*sim._all_pubs, sim.master.publisher, sim._reporter._publisher]:
         recorder.create_subscription(topic.msg_type, topic.topic_name, lambda _: None,
                                      topic.qos_profile)
     stage = Node('tracker', context=ros_context)

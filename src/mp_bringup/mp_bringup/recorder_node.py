@@ -114,8 +114,10 @@ class RecorderNode(Node):
         # How far the bag has got, for a sim that must not run ahead of it.
         self._progress_pub = self.create_publisher(Header, names.RECORDER_PROGRESS,
                                                    qos.LOCKSTEP)
-        # Whom its subscriptions have matched, for a lockstep sim's start (until it starts).
+        # Whom its subscriptions have matched, for a lockstep sim's start (until it starts:
+        # the first notice of its own run's sim; the recorder records every run's).
         self._reporter = MatchReporter(self)
+        self._own_step_done = names.run_namespace(self.get_namespace()) + names.SIM_STEP_DONE
         self._timer = self.create_timer(self.get_parameter('discovery_period').value,
                                         self._on_discover,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -181,7 +183,7 @@ class RecorderNode(Node):
 
     def _on_message(self, topic: str, data: bytes) -> None:
         self.bag.write(topic, self.get_clock().now().nanoseconds, data)
-        if topic.endswith(f'/{names.SIM_STEP_DONE}'):
+        if topic == self._own_step_done:
             # The sim's last message of a step: the bag has the step (and the sim started).
             self._reporter.stop()
             self._progress_pub.publish(Header(stamp=deserialize_message(data, Header).stamp))

@@ -34,15 +34,16 @@ LATCHED_STATE = QoSProfile(
 )
 """World, plans, assignments: the last value is what matters, late joiners get it."""
 
-LATCHED_FROM_MANY = QoSProfile(
+FRESH_REPORTS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=100,
     reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    durability=DurabilityPolicy.VOLATILE,
 )
-"""A reader of a topic :data:`LATCHED_STATE` from many writers (``startup/matches``): a
-reader keeps its last messages over all writers, so a depth of 1 would drop one node's
-report when another's came before it was taken."""
+"""The sim's reader of ``startup/matches`` (published :data:`LATCHED_STATE`): volatile, so
+that it takes only the reports sent since it joined (one latched by a node that has stopped
+reporting could be about another sim), and deep: a reader keeps its last messages over all
+writers, so a depth of 1 would drop one node's report that came behind another's."""
 
 COMMAND = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

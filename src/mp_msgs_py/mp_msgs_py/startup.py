@@ -7,11 +7,12 @@ endpoints match, and only a writer knows which readers it has matched. So every 
 stage and the recorder publish, latched on :data:`names.STARTUP_MATCHES`, their endpoints
 on the run's topics with the peers each has matched: DDS's matched counts
 (``Publisher.get_subscription_count``, ``Subscription.get_publisher_count``), not the
-graph's. The sim starts once every node with an endpoint on those topics has reported and,
-over the reports and its own endpoints, every writer has matched every reader of its topic
-and every reader every writer (:func:`unmatched`). A node that does not report (a relay,
-a tool listening in) leaves the start to the sim's older rule: the graph unchanged for a
-while.
+graph's. The sim starts once every node with an endpoint on those topics has reported, the
+reports hold the endpoints its graph has, and, over the reports and its own endpoints,
+every writer has matched exactly the readers of its topic and every reader the writers
+(:func:`unmatched`). A node that does not report (a relay, a tool listening in) leaves the
+start to the sim's older rule, the graph unchanged for a while: named once the sim's graph
+has it, and a match with it, before that, shows as one match too many.
 """
 
 from collections import Counter, defaultdict
@@ -37,16 +38,24 @@ def node_name(namespace: str, name: str) -> str:
     return f'{namespace.rstrip("/")}/{name}'
 
 
+def run_topic(topic: str, run_namespace: str) -> bool:
+    """Return whether ``topic`` (fully qualified) is one of the run's: its own or ``/clock``.
+
+    ``run_namespace`` as :func:`names.run_namespace` gives it (``/``, ``/run_1/``).
+    """
+    return topic == names.CLOCK or (topic.startswith(run_namespace) and qos.run_profile(
+        topic[len(run_namespace):]) is not None)
+
+
 def endpoints(node: Node) -> Endpoints:
     """Return ``node``'s endpoints on its run's topics, with what each has matched now."""
-    prefix = names.run_namespace(node.get_namespace())
+    run = names.run_namespace(node.get_namespace())
     found: dict[tuple[str, str], list[int]] = defaultdict(list)
     for kind, items, matched in ((WRITER, node.publishers, 'get_subscription_count'),
                                  (READER, node.subscriptions, 'get_publisher_count')):
         for endpoint in items:
-            topic = endpoint.topic_name
-            if topic.startswith(prefix) and qos.run_profile(topic[len(prefix):]) is not None:
-                found[kind, topic].append(getattr(endpoint, matched)())
+            if run_topic(endpoint.topic_name, run):
+                found[kind, endpoint.topic_name].append(getattr(endpoint, matched)())
     return {key: tuple(sorted(counts)) for key, counts in found.items()}
 
 
@@ -59,8 +68,13 @@ def report_msg(name: str, table: Endpoints) -> DiagnosticStatus:
                 for (kind, topic), counts in sorted(table.items())])
 
 
-def report_from_msg(msg: DiagnosticStatus) -> tuple[str, Endpoints]:
-    """Return ``(node name, endpoints)`` of a report; ValueError naming what is wrong."""
+def report_from_msg(msg: DiagnosticStatus,
+                    run_namespace: Optional[str] = None) -> tuple[str, Endpoints]:
+    """Return ``(node name, endpoints)`` of a report; ValueError naming what is wrong.
+
+    With ``run_namespace``, every topic must be one of that run's (:func:`run_topic`): a
+    report is read from the network, by whatever wrote it.
+    """
     if not msg.name.startswith('/'):
         raise ValueError(f'name: {msg.name!r} is not a fully qualified node name')
     table: Endpoints = {}
@@ -69,6 +83,9 @@ def report_from_msg(msg: DiagnosticStatus) -> tuple[str, Endpoints]:
         if kind not in (WRITER, READER) or not topic.startswith('/'):
             raise ValueError(f'{msg.name}: key {item.key!r} is not "writer <topic>" or '
                              '"reader <topic>"')
+        if run_namespace is not None and not run_topic(topic, run_namespace):
+            raise ValueError(f'{msg.name}: key {item.key!r}: {topic!r} is no topic of the run '
+                             f'in {run_namespace}')
         try:
             counts = tuple(int(c) for c in item.value.split())
         except ValueError:
@@ -92,9 +109,9 @@ def endpoint_counts(reports: Mapping[str, Endpoints]) -> Counter:
 def unmatched(reports: Mapping[str, Endpoints]) -> list[str]:
     """Return what has not matched yet over ``reports`` (node -> endpoints); empty: all has.
 
-    On each topic every writer must have matched at least as many readers as the reports
-    hold, and every reader as many writers (more: peers that do not report, a tool
-    listening in).
+    On each topic every writer must have matched exactly the readers the reports hold, and
+    every reader the writers: one matched more has a peer that does not report (a tool
+    listening in, a relay), maybe not even on the caller's graph yet.
     """
     total = endpoint_counts(reports)
     out = []
@@ -103,6 +120,9 @@ def unmatched(reports: Mapping[str, Endpoints]) -> list[str]:
             peers = total[READER if kind == WRITER else WRITER, topic]
             if counts[0] < peers:
                 out.append(f'a {kind} of {node} on {topic} matched {counts[0]} of {peers}')
+            elif counts[-1] > peers:
+                out.append(f'a {kind} of {node} on {topic} matched {counts[-1]}, more than '
+                           f'the {peers} reported')
     return out
 
 

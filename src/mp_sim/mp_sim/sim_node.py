@@ -145,13 +145,19 @@ class SimNode(Node):
                                                        qos.LOCKSTEP, raw=True)
                               for topic in (names.TRACKER_STEP_DONE, names.PLANNER_STEP_DONE)]
         self._stages_seen = 0.0  # since when the graph has been complete and unchanged
-        # The nodes' reports of whom their endpoints matched (by node), and the last look.
+        # The nodes' reports of whom their endpoints matched (by node), and the last look;
+        # taken only as they are sent (volatile): a report latched by a node that has
+        # stopped reporting could be about another sim.
         self._matches: dict[str, startup.Endpoints] = {}
         self._matches_version = 0
         self._matches_sub = self.create_subscription(
-            DiagnosticStatus, names.STARTUP_MATCHES, self._on_matches, qos.LATCHED_FROM_MANY)
+            DiagnosticStatus, names.STARTUP_MATCHES, self._on_matches, qos.FRESH_REPORTS)
         self._matches_looked = -math.inf
         self._unconfirmed: list[str] = ['no look yet']
+        self._confirmed_since = math.inf  # since when the looks have found all matched
+        self.reports_refused = 0
+        # Its own, as the others': what an echo of the topic, or a bag, shows of the start.
+        self._reporter = startup.MatchReporter(self)
         self._start_rule = ''
         self._graph_seen: tuple = ()
         self._recorded_steps = -1  # the last step the recorder wrote
@@ -259,17 +265,6 @@ class SimNode(Node):
                                f'{self._poses_pub.get_subscription_count()})')
             if missing or graph != self._graph_seen:
                 self._graph_seen, self._stages_seen = graph, now
-            # A lost first notice or odometry would stall the chain: let discovery end, which
-            # the nodes' reports of their matched endpoints tell, else a while of no change.
-            unconfirmed = missing or self._unmatched(now)
-            settle = STAGE_SETTLE if unconfirmed else READY_SETTLE
-            if now - self._stages_seen < settle:
-                missing.append(f'the graph to stay unchanged for {settle:g} s')
-            self._start_rule = (
-                f'the graph unchanged for {settle:g} s, without the reports that every '
-                f'endpoint matched ({"; ".join(unconfirmed[:3])})' if unconfirmed else
-                f'every endpoint of the {len(self._matches) + 1} nodes matched, as they '
-                'reported')
         if self.cfg.wait_for_subscribers:
             idle = [p.topic_name for p in self._all_pubs if p.get_subscription_count() == 0]
             # The commands too, that controllers publish from the first step on: a reader
@@ -284,6 +279,10 @@ class SimNode(Node):
                 if unread:
                     missing.append(f'the recorder on {len(unread)} topics of the run (first: '
                                    f'{unread[0]})')
+        if self.cfg.wait_for_stages:
+            # A lost first notice or odometry would stall the chain: let discovery end, which
+            # the nodes' reports of their matched endpoints tell, else a while of no change.
+            self._settle(now, missing)
         if missing and now - self._created < self.cfg.start_timeout:
             return False
         if missing:
@@ -293,15 +292,47 @@ class SimNode(Node):
             self.get_logger().info(f'starting after {now - self._created:.2f} s: '
                                    f'{self._start_rule}')
         self._started = True
+        self._reporter.stop()
         self._wall_start, self._steps_at_start = now, self.world.steps
         # The state at t = 0, once everyone listens: controllers answer it in lockstep.
         self._publish_state(self.ports.start())
         return True
 
+    def _settle(self, now: float, missing: list[str]) -> None:
+        """Add to ``missing`` the settle the start still needs (the stages' part of it).
+
+        Once everything else is there: READY_SETTLE of an unchanged graph and reports that
+        show every endpoint matched, confirmed by a look made at the start itself, else
+        STAGE_SETTLE of an unchanged graph.
+        """
+        unconfirmed = missing or self._unmatched(now)
+        if unconfirmed:
+            self._confirmed_since = math.inf
+        elif self._confirmed_since == math.inf:
+            self._confirmed_since = now
+        ready = not unconfirmed and \
+            now - max(self._stages_seen, self._confirmed_since) >= READY_SETTLE
+        if ready:
+            # On a look made now, not one up to RECORDER_LOOK old (a reader that came since).
+            self._matches_looked = -math.inf
+            unconfirmed = self._unmatched(now)
+            if unconfirmed:
+                ready, self._confirmed_since = False, math.inf
+        if not ready and now - self._stages_seen < STAGE_SETTLE:
+            settle = STAGE_SETTLE if unconfirmed else READY_SETTLE
+            missing.append(f'the graph to stay unchanged for {settle:g} s')
+        nodes = len(self._matches.keys() | {self.get_fully_qualified_name()})
+        self._start_rule = (
+            f'every endpoint of the {nodes} nodes matched, as they reported'
+            if ready else f'the graph unchanged for {STAGE_SETTLE:g} s, without the reports '
+            f'that every endpoint matched ({"; ".join(unconfirmed[:3])})')
+
     def _on_matches(self, msg: DiagnosticStatus) -> None:
         try:
-            name, table = startup.report_from_msg(msg)
+            name, table = startup.report_from_msg(msg, names.run_namespace(
+                self.get_namespace()))
         except ValueError as exc:
+            self.reports_refused += 1
             self.get_logger().warn(f'{names.STARTUP_MATCHES}: report ignored: {exc}',
                                    throttle_duration_sec=5.0)
             return
@@ -404,8 +435,9 @@ class SimNode(Node):
         stages publish from the first step on (``tracker/step_done``, ``tracks/events``,
         plans) would otherwise miss the bag while the recorder has not subscribed to it
         yet: it subscribes to a topic once it has seen its publisher. (The reader as this
-        node's graph shows it: the stage's writer matches it a moment later, which the
-        graph's STAGE_SETTLE covers in lockstep.) A graph query per topic: looked at every
+        node's graph shows it: the stage's writer matches it a moment later, which in
+        lockstep the nodes' reports of their matched endpoints tell, else the
+        STAGE_SETTLE covers.) A graph query per topic: looked at every
         RECORDER_LOOK s at most.
         """
         if now - self._recorder_looked < RECORDER_LOOK:
