@@ -124,7 +124,8 @@ def test_a_bad_report_is_refused_naming_the_field(name, key, value, word):
     ('/clock', '/', True), ('/clock', '/run_1/', True), ('/tracks/events', '/', True),
     ('/run_1/tracks/events', '/run_1/', True), ('/run_1/tracks/events', '/', False),
     ('/tracks/events', '/run_1/', False), ('/pursuer_3/odom', '/', True),
-    ('/chatter', '/', False), ('/bad topic', '/', False), ('/run_1/clock', '/run_1/', False)])
+    ('/chatter', '/', False), ('/bad topic', '/', False), ('/run_1/clock', '/run_1/', False),
+    ('/pursuer_\u0663/odom', '/', False)])  # another script's digit: no name rcl takes
 def test_a_run_topic_is_the_runs_own_or_the_clock(topic, run, expected):
     assert run_topic(topic, run) is expected
 
@@ -202,9 +203,17 @@ def test_a_sim_takes_the_reports_and_names_a_node_that_sends_none(ros_context):
     listener.destroy_node()
 
 
+@pytest.mark.parametrize('name', ['target_\u0663', 'target_\u00b2', 'target_-1', 'target_'])
+def test_an_index_is_ascii_digits_only(name):
+    with pytest.raises(ValueError, match='not of the form'):
+        names.parse_indexed(name, names.TARGET_PREFIX)
+
+
 @pytest.mark.ros
-@pytest.mark.parametrize('report', [True, False])
-def test_a_lockstep_sim_starts_on_the_reports_else_on_the_settle(ros_context, report):
+@pytest.mark.parametrize('report, watch', [(True, False), (False, False), (True, True)])
+def test_a_lockstep_sim_starts_on_the_reports_else_on_the_settle(ros_context, ros_domain,
+                                                                  report, watch):
+    """With a launcher's watch of a sim on another host (a /clock reader) too."""
     from geometry_msgs.msg import PoseArray
 
     from mp_sim.sim_node import SimNode
@@ -224,9 +233,22 @@ def test_a_lockstep_sim_starts_on_the_reports_else_on_the_settle(ros_context, re
     ex = SingleThreadedExecutor(context=ros_context)
     for node in (sim, tracker, planner):
         ex.add_node(node)
-    assert spin_until(ex, lambda: sim._started, timeout=30.0)
+    sim_watch = None
+    if watch:
+        from mp_bringup.launcher import SimWatch
+        sim_watch = SimWatch(ros_domain)
+
+    def started() -> bool:
+        if sim_watch is not None:
+            sim_watch.poll(0.0)
+        return sim._started
+
+    assert spin_until(ex, started, timeout=30.0)
+    if sim_watch is not None:
+        sim_watch.close()
     if report:
-        assert sim._start_rule == 'every endpoint of the 3 nodes matched, as they reported'
+        assert sim._start_rule == (f'every endpoint of the {3 + watch} nodes matched, as they '
+                                   'reported')
     else:  # (it does start: the graph stayed unchanged)
         assert sim._start_rule.startswith('the graph unchanged for 2 s, without the reports '
                                           'that every endpoint matched (no report from '

@@ -504,6 +504,7 @@ class SimWatch:
         from rosgraph_msgs.msg import Clock as ClockMsg
 
         from mp_msgs_py import conversions as cv, names, qos
+        from mp_msgs_py.startup import MatchReporter
         self.t: Optional[float] = None
         """The last sim time received (None before the first)."""
         self._context = Context()
@@ -514,6 +515,8 @@ class SimWatch:
         self._sub = self._node.create_subscription(
             ClockMsg, names.CLOCK, lambda msg: setattr(self, 't', cv.time_from_msg(msg.clock)),
             qos.CLOCK)
+        # A reader of /clock, which a lockstep sim's start waits on: say whom it matched.
+        self._reporter = MatchReporter(self._node)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self._node)
 

@@ -103,9 +103,11 @@ def parse_indexed(name: str, prefix: str) -> int:
 
     """
     head = name.split('/', 1)[0]
-    if not head.startswith(prefix) or not head[len(prefix):].isdigit():
+    index = head[len(prefix):]
+    # ASCII digits only: str.isdigit (and int) take any script's ('target_\u0663' as 3).
+    if not head.startswith(prefix) or not (index.isascii() and index.isdigit()):
         raise ValueError(f'{name!r} is not of the form {prefix}<index>')
-    return int(head[len(prefix):])
+    return int(index)
 
 
 def run_namespace(node_namespace: str) -> str:

@@ -97,8 +97,9 @@ _SYSTEM = {
     names.TRACKER_STEP_DONE: LOCKSTEP, names.PLANNER_STEP_DONE: LOCKSTEP,
     names.RECORDER_PROGRESS: LOCKSTEP, names.STARTUP_MATCHES: LATCHED_STATE}
 _ABSOLUTE = {names.CLOCK: CLOCK, names.PARAMETER_EVENTS: qos_profile_parameter_events}
-_PURSUER_TOPIC = re.compile(rf'(?:^|/){names.PURSUER_PREFIX}\d+/(?P<leaf>.+)$')
-_PURSUER_LEAF = re.compile(rf'{names.PURSUER_PREFIX}\d+/(?P<leaf>[^/]+)')
+# ASCII digits only (``\\d`` takes any script's): a name from the network is looked up.
+_PURSUER_TOPIC = re.compile(rf'(?:^|/){names.PURSUER_PREFIX}[0-9]+/(?P<leaf>.+)$')
+_PURSUER_LEAF = re.compile(rf'{names.PURSUER_PREFIX}[0-9]+/(?P<leaf>[^/]+)')
 
 
 def contract_profile(topic: str) -> Optional[QoSProfile]:

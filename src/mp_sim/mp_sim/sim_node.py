@@ -310,20 +310,20 @@ class SimNode(Node):
             self._confirmed_since = math.inf
         elif self._confirmed_since == math.inf:
             self._confirmed_since = now
-        ready = not unconfirmed and \
-            now - max(self._stages_seen, self._confirmed_since) >= READY_SETTLE
+        settled = now - self._stages_seen >= STAGE_SETTLE  # the older rule's time is up
+        ready = not unconfirmed and (
+            settled or now - max(self._stages_seen, self._confirmed_since) >= READY_SETTLE)
         if ready:
             # On a look made now, not one up to RECORDER_LOOK old (a reader that came since).
             self._matches_looked = -math.inf
             unconfirmed = self._unmatched(now)
             if unconfirmed:
                 ready, self._confirmed_since = False, math.inf
-        if not ready and now - self._stages_seen < STAGE_SETTLE:
+        if not (ready or settled):
             settle = STAGE_SETTLE if unconfirmed else READY_SETTLE
             missing.append(f'the graph to stay unchanged for {settle:g} s')
-        nodes = len(self._matches.keys() | {self.get_fully_qualified_name()})
         self._start_rule = (
-            f'every endpoint of the {nodes} nodes matched, as they reported'
+            f'every endpoint of the {len(self._matches) + 1} nodes matched, as they reported'
             if ready else f'the graph unchanged for {STAGE_SETTLE:g} s, without the reports '
             f'that every endpoint matched ({"; ".join(unconfirmed[:3])})')
 
@@ -336,7 +336,8 @@ class SimNode(Node):
             self.get_logger().warn(f'{names.STARTUP_MATCHES}: report ignored: {exc}',
                                    throttle_duration_sec=5.0)
             return
-        if self._matches.get(name) != table:
+        # (Its own report too comes back: its live endpoints stand for it.)
+        if name != self.get_fully_qualified_name() and self._matches.get(name) != table:
             self._matches[name] = table
             self._matches_version += 1
 
@@ -357,8 +358,13 @@ class SimNode(Node):
         lag = []
         reported = startup.endpoint_counts(reports)
         for topic in sorted({topic for table in reports.values() for _, topic in table}):
-            for kind, infos in ((startup.WRITER, self.get_publishers_info_by_topic(topic)),
-                                (startup.READER, self.get_subscriptions_info_by_topic(topic))):
+            try:
+                found = ((startup.WRITER, self.get_publishers_info_by_topic(topic)),
+                         (startup.READER, self.get_subscriptions_info_by_topic(topic)))
+            except ValueError as exc:  # (reports are checked: a name rcl refuses still)
+                self._unconfirmed = [f'the graph of {topic!r}: {exc}']
+                return self._unconfirmed
+            for kind, infos in found:
                 present.update(startup.node_name(i.node_namespace, i.node_name) for i in infos)
                 if len(infos) != reported[kind, topic]:
                     lag.append(f'{kind}s on {topic}: {len(infos)} on the graph, '
