@@ -130,6 +130,14 @@ def test_a_run_topic_is_the_runs_own_or_the_clock(topic, run, expected):
     assert run_topic(topic, run) is expected
 
 
+def make_sim(context, **params):
+    """Return a sim node of the open map, running as fast as it may, without markers."""
+    from mp_sim.sim_node import SimNode
+    params = {'scenario': 'paper_open', 'real_time_factor': 0.0, 'marker_rate': 0.0, **params}
+    return SimNode(context=context, parameter_overrides=[
+        Parameter(name, value=value) for name, value in params.items()])
+
+
 @pytest.mark.ros
 def test_each_node_reports_its_own_matched_counts_on_the_runs_topic(ros_context):
     """A stage and a pursuit (in its pursuer's namespace) report, both on /startup/matches.
@@ -172,10 +180,7 @@ def test_each_node_reports_its_own_matched_counts_on_the_runs_topic(ros_context)
 
 @pytest.mark.ros
 def test_a_sim_takes_the_reports_and_names_a_node_that_sends_none(ros_context):
-    from mp_sim.sim_node import SimNode
-    sim = SimNode(context=ros_context, parameter_overrides=[
-        Parameter('scenario', value='paper_open'), Parameter('real_time_factor', value=0.0),
-        Parameter('marker_rate', value=0.0)])
+    sim = make_sim(ros_context)
     listener = Node('listener', context=ros_context)
     listener.create_subscription(Odometry, names.pursuer_topic(0, names.ODOM), lambda _: None,
                                  qos.SENSOR_STREAM)
@@ -215,12 +220,7 @@ def test_a_lockstep_sim_starts_on_the_reports_else_on_the_settle(ros_context, ro
                                                                   report, watch):
     """With a launcher's watch of a sim on another host (a /clock reader) too."""
     from geometry_msgs.msg import PoseArray
-
-    from mp_sim.sim_node import SimNode
-    sim = SimNode(context=ros_context, parameter_overrides=[
-        Parameter('scenario', value='paper_open'), Parameter('real_time_factor', value=0.0),
-        Parameter('marker_rate', value=0.0), Parameter('lockstep', value=True),
-        Parameter('wait_for_stages', value=True), Parameter('expected_controllers', value=0)])
+    sim = make_sim(ros_context, lockstep=True, wait_for_stages=True, expected_controllers=0)
     # The stages as the sim sees them: the notices' publishers, readers of its own.
     tracker = Node('tracker', context=ros_context)
     tracker.create_publisher(Header, names.TRACKER_STEP_DONE, qos.LOCKSTEP)
@@ -289,10 +289,7 @@ def test_the_recorder_reports_until_its_own_runs_first_step(ros_context, tmp_pat
 @pytest.mark.ros
 def test_a_sim_refuses_a_bad_report_and_counts_its_sender_silent(ros_context):
     """Another program's report naming topics outside the run is refused, not looked up."""
-    from mp_sim.sim_node import SimNode
-    sim = SimNode(context=ros_context, parameter_overrides=[
-        Parameter('scenario', value='paper_open'), Parameter('real_time_factor', value=0.0),
-        Parameter('marker_rate', value=0.0)])
+    sim = make_sim(ros_context)
     forger = Node('forger', context=ros_context)
     out = forger.create_publisher(DiagnosticStatus, names.STARTUP_MATCHES, qos.LATCHED_STATE)
     ex = SingleThreadedExecutor(context=ros_context)
