@@ -97,7 +97,7 @@ _SYSTEM = {
     names.TRACKER_STEP_DONE: LOCKSTEP, names.PLANNER_STEP_DONE: LOCKSTEP,
     names.RECORDER_PROGRESS: LOCKSTEP, names.STARTUP_MATCHES: LATCHED_STATE}
 _ABSOLUTE = {names.CLOCK: CLOCK, names.PARAMETER_EVENTS: qos_profile_parameter_events}
-# ASCII digits only (``\\d`` takes any script's): a name from the network is looked up.
+# ASCII digits only (\d takes any script's): a name from the network is looked up.
 _PURSUER_TOPIC = re.compile(rf'(?:^|/){names.PURSUER_PREFIX}[0-9]+/(?P<leaf>.+)$')
 _PURSUER_LEAF = re.compile(rf'{names.PURSUER_PREFIX}[0-9]+/(?P<leaf>[^/]+)')
 

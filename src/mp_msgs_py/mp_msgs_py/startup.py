@@ -4,8 +4,9 @@ A step's messages are volatile: a writer that has not matched a reader yet when 
 publishes step 0 loses them for that reader, and the chain stalls on them until a lockstep
 timeout. What a node sees of the others (the graph) comes from discovery, before the
 endpoints match, and only a writer knows which readers it has matched. So every lockstep
-stage and the recorder publish, latched on :data:`names.STARTUP_MATCHES`, their endpoints
-on the run's topics with the peers each has matched: DDS's matched counts
+stage, the recorder, the sim itself and a launcher's watch of a sim on another host publish,
+latched on :data:`names.STARTUP_MATCHES`, their endpoints on the run's topics (and
+``/clock``) with the peers each has matched: DDS's matched counts
 (``Publisher.get_subscription_count``, ``Subscription.get_publisher_count``), not the
 graph's. The sim starts once every node with an endpoint on those topics has reported, the
 reports hold the endpoints its graph has, and, over the reports and its own endpoints,
@@ -129,8 +130,8 @@ def unmatched(reports: Mapping[str, Endpoints]) -> list[str]:
 class MatchReporter:
     """Publishes its node's :func:`endpoints` on :data:`names.STARTUP_MATCHES` as they change.
 
-    Until :meth:`stop` (a stage's first step: the sim has started): the last report stays
-    latched.
+    Until :meth:`stop` (a stage's first step, the sim's start: the start is over); the last
+    report stays latched, for a late echo or recorder.
     """
 
     def __init__(self, node: Node, period: float = REPORT_PERIOD):
