@@ -1,7 +1,5 @@
 """The start-up handshake: the nodes' reports of whom their endpoints matched, and the check."""
 
-import math
-
 from conftest import spin_until
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from hypothesis import given, strategies as st
@@ -189,8 +187,7 @@ def test_a_sim_takes_the_reports_and_names_a_node_that_sends_none(ros_context):
     ex.add_node(listener)
 
     def look() -> list:
-        sim._matches_looked = -math.inf  # a look now, however recent the last one
-        return sim._unmatched(sim._now())
+        return sim._unmatched(sim._now(), fresh=True)  # however recent the last look
 
     assert spin_until(ex, lambda: look() == ['no report from /listener'], timeout=10.0), look()
     reporter = MatchReporter(listener)
@@ -304,7 +301,6 @@ def test_a_sim_refuses_a_bad_report_and_counts_its_sender_silent(ros_context):
             break
     assert sim.reports_refused > 0
     assert '/forger' not in sim._matches
-    sim._matches_looked = -math.inf
-    assert sim._unmatched(sim._now()) == ['no report from /forger']
+    assert sim._unmatched(sim._now(), fresh=True) == ['no report from /forger']
     sim.destroy_node()
     forger.destroy_node()

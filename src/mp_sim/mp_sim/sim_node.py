@@ -315,8 +315,7 @@ class SimNode(Node):
             settled or now - max(self._stages_seen, self._confirmed_since) >= READY_SETTLE)
         if ready:
             # On a look made now, not one up to RECORDER_LOOK old (a reader that came since).
-            self._matches_looked = -math.inf
-            unconfirmed = self._unmatched(now)
+            unconfirmed = self._unmatched(now, fresh=True)
             if unconfirmed:
                 ready, self._confirmed_since = False, math.inf
         if not (ready or settled):
@@ -341,16 +340,16 @@ class SimNode(Node):
             self._matches[name] = table
             self._matches_version += 1
 
-    def _unmatched(self, now: float) -> list[str]:
+    def _unmatched(self, now: float, fresh: bool = False) -> list[str]:
         """Return why the reports do not show every endpoint of the run matched (empty: they do).
 
         Every node with an endpoint on a topic of the reports (or of the sim's own) must
         have reported, the reports must hold as many endpoints on each topic as the graph
         (none newer than a report: the recorder subscribes as it discovers), and all must
         have matched their peers (:func:`startup.unmatched`). Graph queries per topic:
-        looked at every RECORDER_LOOK s at most.
+        looked at every RECORDER_LOOK s at most, unless ``fresh``.
         """
-        if now - self._matches_looked < RECORDER_LOOK:
+        if not fresh and now - self._matches_looked < RECORDER_LOOK:
             return self._unconfirmed
         self._matches_looked = now
         reports = {**self._matches, self.get_fully_qualified_name(): startup.endpoints(self)}
