@@ -2,10 +2,11 @@
 
 :func:`_labels` now keeps its relaxations per cell mask with the component (the pursuers
 planned on one decomposition share them; only the start cell's own states are added per
-call), and its first round relaxes every arc without selecting them. The reference is the
-code it had before (issue 15): the labels must be the same to the last bit for every start
-and in any order of calls on one kept cache (ties, zero gains, ``w3 = 0`` and zero-length
-arcs included).
+call), its first round relaxes every arc without selecting them, and each later round only
+the arcs that read a state lowered in the round before (not every arc out of a cell with any
+state lowered). The reference is the code it had before (issue 15): the labels must be
+the same to the last bit for every start and in any order of calls on one kept cache (ties,
+zero gains, ``w3 = 0`` and zero-length arcs included).
 """
 
 from hypothesis import given, settings, strategies as st

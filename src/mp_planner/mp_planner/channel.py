@@ -159,8 +159,8 @@ def _relaxations(src: np.ndarray, dst: np.ndarray, cell_mask: np.ndarray, layers
                  start: int | None = None) -> tuple:
     """Return :func:`_labels`'s relaxations: one per (arc, layer of its dst solved).
 
-    ``(into, read_cell, read, arc, first)``: the flat state each relaxes and the one it
-    reads, grouped by the state relaxed (one reduceat), and where each group starts. With
+    ``(into, read, arc, first)``: the flat state each relaxes and the one it reads,
+    grouped by the state relaxed (one reduceat), and where each group starts. With
     ``start``, only the states of cell ``start`` that are not solved otherwise (those
     groups are apart from the others': the same members in the same order).
     """
@@ -182,7 +182,7 @@ def _relaxations(src: np.ndarray, dst: np.ndarray, cell_mask: np.ndarray, layers
     read = read_cell * layers + (layer | cell_mask[read_cell])
     first = np.flatnonzero(np.concatenate([[True], into[1:] != into[:-1]])) if len(into) \
         else np.zeros(0, np.intp)
-    return into, read_cell, read, arc, first
+    return into, read, arc, first
 
 
 def _labels(src: np.ndarray, dst: np.ndarray, step: np.ndarray, cell_mask: np.ndarray,
@@ -195,9 +195,10 @@ def _labels(src: np.ndarray, dst: np.ndarray, step: np.ndarray, cell_mask: np.nd
     (c, m) to a state (t, M) of ``-(w1 |M| + w2 g[t]) + w3 dist``, entering a cell adding its
     tracks: the least solution of ``label(c, m) = min(terminal, label(n, m | mask[n]) + w3
     d)``, found by Bellman-Ford rounds over all states at once, each round relaxing only the
-    arcs out of cells whose labels changed in the previous one. Every value is a sum along
-    one walk, added in the order a Dijkstra search adds it (from the walk's end, ``label +
-    w3 d``), and the least solution is unique: these are that search's labels to the bit.
+    arcs that read a state whose label changed in the previous one (an arc whose state is
+    unchanged offers what it offered before). Every value is a sum along one walk, added in
+    the order a Dijkstra search adds it (from the walk's end, ``label + w3 d``), and the
+    least solution is unique: these are that search's labels to the bit.
     Only the states that hold their cell's tracks (``m & mask == mask``) are solved, and
     every state of cell ``start`` (the search begins at (start, 0)); the others keep their
     terminal value (no walk is in them, no label reads them). ``cache`` (a dict kept with
@@ -215,13 +216,12 @@ def _labels(src: np.ndarray, dst: np.ndarray, step: np.ndarray, cell_mask: np.nd
             if len(cache) >= 8:  # masks of other tracks: keep a few
                 cache.clear()
             cache[key] = plan
-    into, read_cell, read, arc, first = plan
+    into, read, arc, first = plan
     if start is not None:
         more = _relaxations(src, dst, cell_mask, layers, start)
         if len(more[0]):
-            first = np.concatenate([first, more[4] + len(into)])
-            into, read_cell, read, arc = (np.concatenate([x, y]) for x, y in zip(
-                (into, read_cell, read, arc), more))
+            first = np.concatenate([first, more[3] + len(into)])
+            into, read, arc = (np.concatenate([x, y]) for x, y in zip((into, read, arc), more))
     cost_step = step[arc]
     flat = label.reshape(-1)
     # The first round relaxes every arc: its groups are known.
@@ -232,9 +232,10 @@ def _labels(src: np.ndarray, dst: np.ndarray, step: np.ndarray, cell_mask: np.nd
         lower = best < flat.take(targets)
         hit = targets[lower]
         flat[hit] = best[lower]
-        changed = np.zeros(len(gains), bool)
-        changed[hit // layers] = True
-        act = np.flatnonzero(changed[read_cell])
+        # Only the arcs that read a state lowered in this round can lower another.
+        changed = np.zeros(len(flat), bool)
+        changed[hit] = True
+        act = np.flatnonzero(changed[read])
         if not len(act):
             return label
         cost = flat.take(read[act]) + cost_step[act]
