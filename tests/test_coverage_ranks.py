@@ -4,7 +4,8 @@
 interval ends (:func:`end_ranks`, once for every sensor moved over the same candidates),
 and ranks queries by counting ends when a row has few of them. Both must give the gains of
 the single searchsorted sweep it had before (issue 15) to the bit, ties of ends and queries
-included; and the gains must be what covered_measure gives with the sensor really moved.
+included, also when each moved sensor's tables are kept for other candidates (``moved``);
+and the gains must be what covered_measure gives with the sensor really moved.
 """
 
 from hypothesis import given, settings, strategies as st
@@ -92,6 +93,31 @@ def test_gains_with_and_without_shared_ranks_are_the_sweeps_to_the_bit(n, k, cou
         expected = sweep_gains(rule, lo, hi, k, index, c_lo, c_hi)
         assert np.array_equal(plain, expected)
         assert np.array_equal(shared, expected)
+
+
+@given(st.integers(1, 14), st.integers(1, 4), st.lists(st.integers(1, 30), min_size=2,
+                                                      max_size=4), st.booleans(),
+       st.integers(0, 2**32 - 1))
+@settings(max_examples=100, deadline=None)
+def test_moved_tables_kept_for_other_candidates_give_the_sweeps_gains(n, k, counts, grid,
+                                                                     seed):
+    # One dict kept over several candidate sets among the same sensors (a replan's cell
+    # sets), sensors moved in any order and again: every gain is still the sweep's.
+    rng = np.random.default_rng(seed)
+    rule = perimeter_rule(SQUARE, 1.0)
+    lo, hi = intervals(rng, len(rule.weights), n, grid)
+    moved: dict = {}
+    for count in counts:
+        c_lo, c_hi = intervals(rng, len(rule.weights), count, grid)
+        ranks = end_ranks(lo, hi, c_lo, c_hi)
+        for index in rng.integers(n, size=3).tolist():
+            got = gains_from_intervals(rule, lo, hi, k, index, c_lo, c_hi, ranks=ranks,
+                                       moved=moved)
+            if n < k:
+                assert not got.any()
+                continue
+            assert np.array_equal(got, sweep_gains(rule, lo, hi, k, index, c_lo, c_hi))
+    assert n < k or moved  # (the tables were kept, so the later sets read them)
 
 
 @given(st.integers(2, 12), st.integers(1, 3), st.integers(0, 2**32 - 1))

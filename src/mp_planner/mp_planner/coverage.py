@@ -719,16 +719,11 @@ def _measure_with_one_more(lo: np.ndarray, hi: np.ndarray, k: int, a: np.ndarray
     return base[None, :] + np.where(b > a, f(b, ranks[1]) - f(a, ranks[0]), 0.0)
 
 
-def _measure_moved(lo: np.ndarray, hi: np.ndarray, k: int, index: int,
-                   ranks: EndRanks) -> np.ndarray:
-    """Return :func:`_measure_with_one_more` of the sensors but ``index``, given ``ranks``.
+def _moved_tables(lo: np.ndarray, hi: np.ndarray, k: int, index: int, ranks: EndRanks):
+    """Return what :func:`_measure_moved` reads for sensor ``index``, whatever the candidates.
 
-    ``ranks`` hold where the candidates' ends fall among all the sensors' ends. Sensor
-    ``index``'s own ends are taken off through a table per row: a rank r among all is
-    ``r - (p_lo <= r) - (p_hi <= r)`` among the others, p being how many of all the ends
-    lie at or below that own end (the same comparisons as of each query with the own end,
-    since the own end is one of all). The tables of the others' values are read through
-    it once per row and rank, not once per candidate.
+    ``(base, ends, cum, ind)``: the others' measure covered >= k times (nodes,), and their
+    tables read through every rank among all the sensors' ends (nodes, 2 n + 1), flat.
     """
     m, n = lo.shape
     # The others' ends, sorted: all the sensors' with the moved one's two taken out (what
@@ -750,7 +745,28 @@ def _measure_moved(lo: np.ndarray, hi: np.ndarray, k: int, index: int,
     r = np.arange(sensors.shape[1] + 1)[None, :]
     at = r - (p_lo[:, None] <= r) - (p_hi[:, None] <= r) + \
         (ends.shape[1] * np.arange(m))[:, None]
-    ends_t, cum_t, ind_t = ends.ravel().take(at), cum_f.take(at), ind_f.take(at)
+    return base, ends.ravel().take(at), cum_f.take(at), ind_f.take(at)
+
+
+def _measure_moved(lo: np.ndarray, hi: np.ndarray, k: int, index: int,
+                   ranks: EndRanks, moved: dict | None = None) -> np.ndarray:
+    """Return :func:`_measure_with_one_more` of the sensors but ``index``, given ``ranks``.
+
+    ``ranks`` hold where the candidates' ends fall among all the sensors' ends. Sensor
+    ``index``'s own ends are taken off through a table per row: a rank r among all is
+    ``r - (p_lo <= r) - (p_hi <= r)`` among the others, p being how many of all the ends
+    lie at or below that own end (the same comparisons as of each query with the own end,
+    since the own end is one of all). The tables of the others' values are read through
+    it once per row and rank, not once per candidate (:func:`_moved_tables`), and kept in
+    ``moved`` by sensor, if given: they depend on the sensors alone, so any candidates'
+    ranks among the same sensors may use them.
+    """
+    tables = None if moved is None else moved.get(index)
+    if tables is None:
+        tables = _moved_tables(lo, hi, k, index, ranks)
+        if moved is not None:
+            moved[index] = tables
+    base, ends_t, cum_t, ind_t = tables
 
     def f(x: np.ndarray, j: np.ndarray) -> np.ndarray:
         return cum_t.take(j) + (x - ends_t.take(j)) * ind_t.take(j)
@@ -766,7 +782,8 @@ def coverage_now(rule: PerimeterRule, lo: np.ndarray, hi: np.ndarray, k: int) ->
 def gains_from_intervals(rule: PerimeterRule, lo: np.ndarray, hi: np.ndarray, k: int,
                          index: int, cand_lo: np.ndarray, cand_hi: np.ndarray, *,
                          now: float | None = None,
-                         ranks: EndRanks | None = None) -> np.ndarray:
+                         ranks: EndRanks | None = None,
+                         moved: dict | None = None) -> np.ndarray:
     """Return the coverage gains of moving sensor ``index`` to each candidate, on ``rule``.
 
     ``lo, hi`` (nodes, n) are the current sensors' intervals, ``cand_lo, cand_hi``
@@ -776,7 +793,10 @@ def gains_from_intervals(rule: PerimeterRule, lo: np.ndarray, hi: np.ndarray, k:
     crossings (see :func:`exact_gains` for the gains on the rule that has them). ``now``,
     :func:`coverage_now` of ``lo, hi``, may be given by callers that keep it, and ``ranks``,
     :func:`end_ranks` of ``lo, hi`` and the candidates, by callers that move several sensors
-    over the same candidates (the gains are the same to the bit).
+    over the same candidates (the gains are the same to the bit); then ``moved``, a dict the
+    caller keeps with ``lo, hi`` and ``k`` (and empties when they change), keeps what each
+    moved sensor's gains read that the candidates do not change, for other candidates'
+    ranks among the same sensors.
     """
     n = lo.shape[1]
     if n < k or not cand_lo.shape[1]:
@@ -788,7 +808,7 @@ def gains_from_intervals(rule: PerimeterRule, lo: np.ndarray, hi: np.ndarray, k:
         measure = _measure_with_one_more(lo[:, others], hi[:, others], k, cand_lo.T,
                                          cand_hi.T)
     else:
-        measure = _measure_moved(lo, hi, k, index, ranks)
+        measure = _measure_moved(lo, hi, k, index, ranks, moved)
     return measure @ rule.weights / np.pi - now
 
 

@@ -119,10 +119,12 @@ class CellCache:
                 del kept[key]
 
     def sensors(self, key, make):
-        """Return the sensors' intervals and coverage for ``key``, made by ``make()`` if new.
+        """Return the sensors' intervals, coverage and moved tables for ``key``, made if new.
 
         One entry: the plans of one replan (one call per pursuer planned) share the
-        sensors' positions, which change from a replan to the next.
+        sensors' positions, which change from a replan to the next. The moved tables
+        (``moved`` of :func:`mp_planner.coverage.gains_from_intervals`) fill as pursuers
+        are planned: a pursuer planned again on other cells reads its own once more.
         """
         if self._sensors[0] != key:
             self._sensors = (key, make())
@@ -194,8 +196,9 @@ def _plan_detection(boundary: np.ndarray, free: BaseGeometry,
 
     def sensors():
         lo, hi = heading_intervals(boundary, rule, centres, radii)
-        return lo, hi, coverage_now(rule, lo, hi, k)
-    lo, hi, now = cache.sensors((tuple(pursuers), k, panels_per_metre), sensors)
+        # (and each moved sensor's tables, which all the cells' gains share)
+        return lo, hi, coverage_now(rule, lo, hi, k), {}
+    lo, hi, now, moved = cache.sensors((tuple(pursuers), k, panels_per_metre), sensors)
     per_radius: dict[float, tuple] = {}
     plans = []
     for i in movable:
@@ -222,7 +225,8 @@ def _plan_detection(boundary: np.ndarray, free: BaseGeometry,
             # sensors' interval ends is made once for them all (the moved sensor's own ends
             # are then taken off).
             ranks = cache.ranks(key, lambda c_lo=c_lo, c_hi=c_hi: end_ranks(lo, hi, c_lo, c_hi))
-        gains = gains_from_intervals(rule, lo, hi, k, i, c_lo, c_hi, now=now, ranks=ranks)
+        gains = gains_from_intervals(rule, lo, hi, k, i, c_lo, c_hi, now=now, ranks=ranks,
+                                     moved=None if ranks is None else moved)
         gain = dict(zip(entry.indices, gains.tolist()))
         observe = entry.observe
         channel = best_channel(d.links, start, tuple(centres[i]), gain, observe, weights,
