@@ -33,6 +33,15 @@ shipped placement changed between the two commits (printed as DIFFERENT).
 
 Each child also reports what its run gave (captures, detections), so a speed-up that
 changed a run shows.
+
+With ``--instructions`` (for ``runner``, ``replan`` and ``team``) each tree's work is
+counted in CPU instructions instead, under valgrind's callgrind (Debian's ``valgrind``),
+which is the same from one run to the next whatever else the machine does: each figure is
+two processes per tree, the same start-up and warm-up with and without the work measured
+(three replans; a run of the scenario's duration against a 1 s run), so the difference is
+the work alone. Instructions are not time (a cache miss or a vector instruction counts one),
+so this tells a change apart from the noise of a shared machine, and the timed turns say
+what it is worth.
 """
 
 import argparse
@@ -40,6 +49,7 @@ import json
 import os
 from pathlib import Path
 import resource
+import shutil
 import statistics
 import subprocess
 import sys
@@ -153,6 +163,92 @@ def child(code: str, arg: dict, env: dict) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+_IR_REPLAN = _REPLAN.split('walls, cpus = [], []')[0] + """
+def once():
+    c = Coordinator(sc, config)
+    for i, p in enumerate(sc.pursuers):
+        c.set_pose(i, UnicycleState(p.x, p.y, p.theta))
+    events = {}
+    for j in range(5):
+        y = y0 + (j + 0.5) * (y1 - y0) / 5
+        c.set_track(TrackEstimate(j, 10.0, x0 + 0.3 * (x1 - x0), y, 0.2, 0.02 * (j - 2),
+                                  (0.01, 0.0, 0.0, 0.01), (1e-3, 0.0, 0.0, 1e-3)), False)
+        events[j] = config.hypothesis_events
+    c.set_events(events)
+    return c.replan(10.0)
+once()
+count = json.loads(sys.argv[1])['count']
+for _ in range(count):
+    once()
+print(json.dumps({'units': count}))
+"""
+"""What a replan child (:data:`_REPLAN`) does, ``count`` times after one warm-up replan."""
+
+_IR_RUNNER = """
+import json, sys
+from dataclasses import replace
+from mp_bringup.runner import run_in_process
+from mp_msgs_py.scenario import load_scenario, parse_scenario
+arg = json.loads(sys.argv[1])
+sc = load_scenario(arg['path']) if arg['tree'] is None else parse_scenario(arg['tree'], '<team>')
+run_in_process(replace(sc, duration=1.0))
+duration = sc.duration if arg['count'] else 1.0
+run_in_process(replace(sc, duration=duration))
+print(json.dumps({'units': duration}))
+"""
+"""A 1 s warm-up run, then the scenario's whole run (``count`` 1) or a 1 s run (0)."""
+
+
+def instructions(code: str, arg: dict, env: dict) -> tuple[int, float]:
+    """Return the CPU instructions of ``code`` in a child process and its units of work.
+
+    Counted by callgrind, the children too (``--trace-children``): the ROS wheels' start-up
+    hook starts the interpreter again with its library path set.
+    """
+    with tempfile.TemporaryDirectory() as tmp:
+        proc = subprocess.run(
+            ['valgrind', '--tool=callgrind', '--trace-children=yes',
+             f'--callgrind-out-file={tmp}/callgrind.%p', sys.executable, '-c', code,
+             json.dumps(arg)], env=env, cwd='/tmp', capture_output=True, text=True)
+    if proc.returncode:
+        raise RuntimeError(proc.stderr[-3000:])
+    counts = [int(line.rsplit(':', 1)[1].replace(',', '')) for line in proc.stderr.splitlines()
+              if 'Collected :' in line]
+    if not counts:
+        raise RuntimeError(f"no instruction count in valgrind's output: {proc.stderr[-2000:]}")
+    return counts[-1], json.loads(proc.stdout.strip().splitlines()[-1])['units']
+
+
+def count_figures(names: list[str], trees: dict, team: str, duration: float) -> None:
+    """Print each figure of ``names`` counted in instructions on both trees (--instructions).
+
+    Per unit of work: the difference of a child with the work (``count`` 3 replans, or the
+    whole run) and one without, over the difference of their units.
+    """
+    figures = {
+        'replan': ('replan from scratch, 20 pursuers, 5 hypotheses', 'a replan', _IR_REPLAN,
+                   {'tree': team}, 3),
+        'runner': ('in-process runner, default scenario, start-up excluded',
+                   'a simulated second', _IR_RUNNER, {'tree': None, 'path': DEFAULT_SCENARIO},
+                   1),
+        'team': (f'20 pursuers x 50 targets in process ({duration:g} s run, start-up '
+                 'excluded)', 'a simulated second', _IR_RUNNER, {'tree': team, 'path': None},
+                 1),
+    }
+    for name in names:
+        if name not in figures:
+            print(f'{name}: not counted in instructions (only {", ".join(figures)})')
+            continue
+        label, unit, code, arg, count = figures[name]
+        per = {}
+        for which, env in trees.items():
+            (big, units), (small, none) = (instructions(code, {**arg, 'count': c}, env)
+                                           for c in (count, 0))
+            per[which] = (big - small) / (units - none)
+        print(f'{label}: base {per["base"] / 1e6:.1f} M instructions {unit}, this '
+              f'{per["this"] / 1e6:.1f} M: {per["base"] / per["this"]:.3f}x fewer', flush=True)
+
+
 def whole(arg: dict, env: dict) -> dict:
     """Time ``marco_polo --in-process --no-animation`` (start-up and figure included)."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -179,7 +275,12 @@ def main() -> None:
     parser.add_argument('--team-duration', type=float, default=20.0)
     parser.add_argument('--suite-scenarios', type=int, default=2)
     parser.add_argument('--only', default='runner,whole,replan,team,suite')
+    parser.add_argument('--instructions', action='store_true',
+                        help='count CPU instructions under valgrind instead of timing turns '
+                        '(runner, replan, team)')
     args = parser.parse_args()
+    if args.instructions and shutil.which('valgrind') is None:
+        sys.exit('bench_speed.py: --instructions needs valgrind (Debian: apt install valgrind)')
     roots = {'base': base_tree(args.base), 'this': ROOT}
     # Both trees' modules are compiled before: a shell with PYTHONDONTWRITEBYTECODE set (or a
     # fresh worktree) would otherwise compile every module of one tree on each start, and
@@ -212,6 +313,11 @@ def main() -> None:
             lambda env, module=module: child(_START, {'module': module}, env), False)
     commit = subprocess.run(['git', '-C', str(ROOT), 'rev-parse', '--short', 'HEAD'],
                             capture_output=True, text=True).stdout.strip()
+    if args.instructions:
+        print(f'base {args.base} against this tree (HEAD {commit}, with its uncommitted '
+              'edits), counted by callgrind')
+        count_figures(args.only.split(','), trees, team, args.team_duration)
+        return
     print(f'base {args.base} against this tree (HEAD {commit}, with its uncommitted edits); '
           f'medians of {args.repeats} turns; {os.cpu_count()} cores, load '
           f'{os.getloadavg()[0]:.1f} at the start')
