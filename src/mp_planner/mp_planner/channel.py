@@ -235,13 +235,13 @@ def _labels(src: np.ndarray, dst: np.ndarray, step: np.ndarray, cell_mask: np.nd
         # Only the arcs that read a state lowered in this round can lower another.
         changed = np.zeros(len(flat), bool)
         changed[hit] = True
-        act = np.flatnonzero(changed[read])
+        act = np.flatnonzero(changed.take(read))
         if not len(act):
             return label
-        cost = flat.take(read[act]) + cost_step[act]
-        targets = into[act]
+        cost = flat.take(read.take(act)) + cost_step.take(act)
+        targets = into.take(act)
         first = np.flatnonzero(np.concatenate([[True], targets[1:] != targets[:-1]]))
-        targets = targets[first]
+        targets = targets.take(first)
 
 
 def _bounds(cells: list, nbrs: Mapping[int, list], mask: Mapping[int, int],

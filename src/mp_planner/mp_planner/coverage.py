@@ -714,9 +714,27 @@ def _measure_with_one_more(lo: np.ndarray, hi: np.ndarray, k: int, a: np.ndarray
     ends_f = ends.ravel()
 
     def f(x: np.ndarray, j: np.ndarray) -> np.ndarray:
-        at = j + row
-        return cum_f.take(at) + (x - ends_f.take(at)) * ind_f.take(at)
-    return base[None, :] + np.where(b > a, f(b, ranks[1]) - f(a, ranks[0]), 0.0)
+        j += row  # (j is this call's own array)
+        return _read_cumulative(x, j, ends_f, cum_f, ind_f)
+    measure = f(b, ranks[1])
+    measure -= f(a, ranks[0])
+    np.copyto(measure, 0.0, where=~(b > a))
+    measure += base[None, :]
+    return measure
+
+
+def _read_cumulative(x: np.ndarray, at: np.ndarray, ends: np.ndarray, cum: np.ndarray,
+                     ind: np.ndarray) -> np.ndarray:
+    """Return ``cum[at] + (x - ends[at]) * ind[at]`` (a sum is the same either way round).
+
+    In one new array: the queries are (candidates, nodes), some hundred thousand values,
+    and every temporary of that size costs more than the arithmetic on it.
+    """
+    out = ends.take(at)
+    np.subtract(x, out, out=out)
+    out *= ind.take(at)
+    out += cum.take(at)
+    return out
 
 
 def _moved_tables(lo: np.ndarray, hi: np.ndarray, k: int, index: int, ranks: EndRanks):
@@ -768,10 +786,12 @@ def _measure_moved(lo: np.ndarray, hi: np.ndarray, k: int, index: int,
             moved[index] = tables
     base, ends_t, cum_t, ind_t = tables
 
-    def f(x: np.ndarray, j: np.ndarray) -> np.ndarray:
-        return cum_t.take(j) + (x - ends_t.take(j)) * ind_t.take(j)
     (a, b), (ja, jb) = ranks.ends, ranks.flat
-    return base[None, :] + np.where(ranks.nonempty, f(b, jb) - f(a, ja), 0.0)
+    measure = _read_cumulative(b, jb, ends_t, cum_t, ind_t)
+    measure -= _read_cumulative(a, ja, ends_t, cum_t, ind_t)
+    np.copyto(measure, 0.0, where=~ranks.nonempty)
+    measure += base[None, :]
+    return measure
 
 
 def coverage_now(rule: PerimeterRule, lo: np.ndarray, hi: np.ndarray, k: int) -> float:
