@@ -36,7 +36,8 @@ changed a run shows.
 
 With ``--instructions`` (for ``runner``, ``replan`` and ``team``) each tree's work is
 counted in CPU instructions instead, under valgrind's callgrind (Debian's ``valgrind``),
-which is the same from one run to the next whatever else the machine does: each figure is
+with one BLAS thread: the same to about 0.1 % from one run to the next, whatever else the
+machine does (not a check that the runs are the same: the timed turns say so). Each figure is
 two processes per tree, the same start-up and warm-up with and without the work measured
 (three replans; a run of the scenario's duration against a 1 s run), so the difference is
 the work alone. Instructions are not time (a cache miss or a vector instruction counts one),
@@ -202,9 +203,12 @@ print(json.dumps({'units': duration}))
 def instructions(code: str, arg: dict, env: dict) -> tuple[int, float]:
     """Return the CPU instructions of ``code`` in a child process and its units of work.
 
-    Counted by callgrind, the children too (``--trace-children``): the ROS wheels' start-up
-    hook starts the interpreter again with its library path set.
+    Counted by callgrind across an exec (``--trace-children``: the ROS wheels' start-up hook
+    starts the interpreter again, in the same process), the child's own count: a process it
+    forked would print its own, which includes the parent's up to the fork. With one BLAS
+    thread: numpy's OpenBLAS workers spin for a varying while, and callgrind counts them.
     """
+    env = {**env, 'OPENBLAS_NUM_THREADS': '1'}
     with tempfile.TemporaryDirectory() as tmp:
         proc = subprocess.run(
             ['valgrind', '--tool=callgrind', '--trace-children=yes',
@@ -212,8 +216,14 @@ def instructions(code: str, arg: dict, env: dict) -> tuple[int, float]:
              json.dumps(arg)], env=env, cwd='/tmp', capture_output=True, text=True)
     if proc.returncode:
         raise RuntimeError(proc.stderr[-3000:])
-    counts = [int(line.rsplit(':', 1)[1].replace(',', '')) for line in proc.stderr.splitlines()
-              if 'Collected :' in line]
+    pid = None
+    counts = []
+    for line in proc.stderr.splitlines():
+        if line.startswith('=='):
+            this = line.split('==')[1]
+            pid = this if pid is None else pid
+            if this == pid and 'Collected :' in line:
+                counts.append(int(line.rsplit(':', 1)[1].replace(',', '')))
     if not counts:
         raise RuntimeError(f"no instruction count in valgrind's output: {proc.stderr[-2000:]}")
     return counts[-1], json.loads(proc.stdout.strip().splitlines()[-1])['units']
@@ -279,6 +289,9 @@ def main() -> None:
                         help='count CPU instructions under valgrind instead of timing turns '
                         '(runner, replan, team)')
     args = parser.parse_args()
+    if args.team_duration <= 1.0:
+        parser.error('--team-duration must be more than 1 s (the figure is a run minus a 1 s '
+                     f'run), got {args.team_duration:g}')
     if args.instructions and shutil.which('valgrind') is None:
         sys.exit('bench_speed.py: --instructions needs valgrind (Debian: apt install valgrind)')
     roots = {'base': base_tree(args.base), 'this': ROOT}

@@ -198,7 +198,9 @@ def _labels(src: np.ndarray, dst: np.ndarray, step: np.ndarray, cell_mask: np.nd
     arcs that read a state whose label changed in the previous one (an arc whose state is
     unchanged offers what it offered before). Every value is a sum along one walk, added in
     the order a Dijkstra search adds it (from the walk's end, ``label + w3 d``), and the
-    least solution is unique: these are that search's labels to the bit.
+    minimum over walks is one (the greatest solution below the terminal values; zero-cost
+    cycles admit others): these are that search's labels to the bit, for inputs without NaN
+    (the weights and gains the planner gives are finite).
     Only the states that hold their cell's tracks (``m & mask == mask``) are solved, and
     every state of cell ``start`` (the search begins at (start, 0)); the others keep their
     terminal value (no walk is in them, no label reads them). ``cache`` (a dict kept with
