@@ -83,7 +83,7 @@ print(json.dumps({'value': (sc.duration - 1.0) / (walls[sc.duration] - walls[1.0
                           len(run.detections)]}))
 """
 
-_REPLAN = """
+_REPLAN_SETUP = """
 import json, math, sys, time
 from mp_msgs_py.domain import TrackEstimate, UnicycleState
 from mp_msgs_py.scenario import parse_scenario
@@ -92,8 +92,7 @@ from mp_planner.stage import PlannerConfig
 sc = parse_scenario(json.loads(sys.argv[1])['tree'], '<team>')
 config = PlannerConfig(strategy='paper')
 (x0, y0), (x1, y1) = sc.boundary[0], sc.boundary[2]
-walls, cpus = [], []
-for _ in range(3):
+def coordinator():
     c = Coordinator(sc, config)
     for i, p in enumerate(sc.pursuers):
         c.set_pose(i, UnicycleState(p.x, p.y, p.theta))
@@ -104,6 +103,14 @@ for _ in range(3):
                                   (0.01, 0.0, 0.0, 0.01), (1e-3, 0.0, 0.0, 1e-3)), False)
         events[j] = config.hypothesis_events
     c.set_events(events)
+    return c
+"""
+"""A replan child's start: a new coordinator (empty caches) with 20 pursuers and 5 tracks."""
+
+_REPLAN = _REPLAN_SETUP + """
+walls, cpus = [], []
+for _ in range(3):
+    c = coordinator()
     start, cpu = time.perf_counter(), time.process_time()
     d = c.replan(10.0)
     walls.append(time.perf_counter() - start)
@@ -164,23 +171,11 @@ def child(code: str, arg: dict, env: dict) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-_IR_REPLAN = _REPLAN.split('walls, cpus = [], []')[0] + """
-def once():
-    c = Coordinator(sc, config)
-    for i, p in enumerate(sc.pursuers):
-        c.set_pose(i, UnicycleState(p.x, p.y, p.theta))
-    events = {}
-    for j in range(5):
-        y = y0 + (j + 0.5) * (y1 - y0) / 5
-        c.set_track(TrackEstimate(j, 10.0, x0 + 0.3 * (x1 - x0), y, 0.2, 0.02 * (j - 2),
-                                  (0.01, 0.0, 0.0, 0.01), (1e-3, 0.0, 0.0, 1e-3)), False)
-        events[j] = config.hypothesis_events
-    c.set_events(events)
-    return c.replan(10.0)
-once()
+_IR_REPLAN = _REPLAN_SETUP + """
+coordinator().replan(10.0)
 count = json.loads(sys.argv[1])['count']
 for _ in range(count):
-    once()
+    coordinator().replan(10.0)
 print(json.dumps({'units': count}))
 """
 """What a replan child (:data:`_REPLAN`) does, ``count`` times after one warm-up replan."""

@@ -226,7 +226,7 @@ def _plan_detection(boundary: np.ndarray, free: BaseGeometry,
             # are then taken off).
             ranks = cache.ranks(key, lambda c_lo=c_lo, c_hi=c_hi: end_ranks(lo, hi, c_lo, c_hi))
         gains = gains_from_intervals(rule, lo, hi, k, i, c_lo, c_hi, now=now, ranks=ranks,
-                                     moved=None if ranks is None else moved)
+                                     moved=moved)
         gain = dict(zip(entry.indices, gains.tolist()))
         observe = entry.observe
         channel = best_channel(d.links, start, tuple(centres[i]), gain, observe, weights,
