@@ -157,3 +157,22 @@ def test_a_run_decides_the_same_with_and_without_the_cache():
     assert published[16] == published[0]
     assert len(published[0]) > 100
     assert hits[0] == 0 and hits[16] > 100  # the run did take kept plans
+
+
+def test_pursuers_of_every_radius_share_the_decomposition_without_tracks():
+    # Without hypotheses there are no C-targets: one decomposition for all radii, each
+    # radius its own cell intervals, and every plan equal to a fresh one.
+    sc, free, boundary, pursuers = _paper_inputs()
+    radii = (0.8, 1.0, 1.7)
+    team = [PursuerState(p.x, p.y, radii[i % len(radii)]) for i, p in enumerate(pursuers)]
+    cache = CellCache()
+    for i in range(len(team)):
+        cached = plan_detection(boundary, free, team, [], sc.k_coverage, Weights(),
+                                movable=[i], cache=cache)
+        fresh = plan_detection(boundary, free, team, [], sc.k_coverage, Weights(), movable=[i])
+        assert [(p.channel, p.waypoints) for p in cached] == \
+            [(p.channel, p.waypoints) for p in fresh]
+    entries = list(cache._entries.values())
+    assert len(entries) == len(set(radii)) == cache.misses
+    assert all(e.decomposition is entries[0].decomposition for e in entries)
+    assert len({e.intervals[0].tobytes() for e in entries}) == len(radii)

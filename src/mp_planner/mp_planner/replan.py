@@ -1,11 +1,11 @@
 """One replan of the detection mode: every pursuer's maximum-reward channel.
 
 C-targets depend on each sensor's radius, so the cells are decomposed once per distinct
-radius and shared by the pursuers that have it; coverage gains are computed per pursuer for
-all cell centroids of its decomposition in one batched call. A :class:`CellCache` keeps
-the decompositions (with their cells' heading intervals and the graph as the channel search
-reads it) across calls: the coordinator plans its pursuers one at a time, and between
-replans the hypotheses often do not change. It also keeps each pursuer's last plans by
+radius and shared by the pursuers that have it (without tracks, once for all radii);
+coverage gains are computed per pursuer for all cell centroids of its decomposition in one
+batched call. A :class:`CellCache` keeps the decompositions (with their cells' heading
+intervals and the graph as the channel search reads it) across calls: the coordinator plans
+its pursuers one at a time, and between replans the hypotheses often do not change. It also keeps each pursuer's last plans by
 everything they are computed from: in a run most replans come on the 1 Hz cadence with no
 pursuer moved and the same hypotheses, and a plan is a pure function of those inputs, so
 the one kept is the one that would be computed. A plan holds its decomposition, so plans go
@@ -90,6 +90,7 @@ class CellCache:
         self._ranks: OrderedDict = OrderedDict()
         self._plans: dict = {}
         self.plan_hits = 0
+        self._bare = None
 
     def plans(self, movable: tuple, key, cells: frozenset, make):
         """Return the plans of ``movable`` for ``key`` (all of their inputs), made if new.
@@ -144,6 +145,16 @@ class CellCache:
                 self._ranks.popitem(last=False)
         return value
 
+    def bare(self, make):
+        """Return the decomposition without C-targets and its graph, made if new.
+
+        Without tracks the cells do not depend on the sensor's radius: the pursuers of
+        every radius planned with none (all claimed by others) share one decomposition.
+        """
+        if self._bare is None or not self._size:
+            self._bare = make()
+        return self._bare
+
     def get(self, key, make):
         """Return the entry for ``key``, made by ``make()`` when absent."""
         if key in self._entries:
@@ -186,6 +197,11 @@ def plan_detection(boundary: np.ndarray, free: BaseGeometry,
         boundary, free, pursuers, tracks, k, weights, movable, panels_per_metre, cache))
 
 
+def _bare(free: BaseGeometry) -> tuple[Decomposition, CellGraph]:
+    d = decompose(free)
+    return d, cell_graph(d.links)
+
+
 def _plan_detection(boundary: np.ndarray, free: BaseGeometry,
                     pursuers: Sequence[PursuerState], tracks: Sequence[TrackHypothesis],
                     k: int, weights: Weights, movable: Sequence[int], panels_per_metre: float,
@@ -205,13 +221,17 @@ def _plan_detection(boundary: np.ndarray, free: BaseGeometry,
         r = float(radii[i])
         if r not in per_radius:
             def cells(r=r):
-                regions = [hypothesis_c_target(t.points, t.half_width, r) for t in tracks]
-                d = decompose(free, regions)
+                if tracks:
+                    d = decompose(free, [hypothesis_c_target(t.points, t.half_width, r)
+                                         for t in tracks])
+                    graph = cell_graph(d.links)
+                else:
+                    d, graph = cache.bare(lambda: _bare(free))
                 cents = np.array([c.centroid for c in d.cells]).reshape(-1, 2)
                 observe = {c.index: frozenset(tracks[j].track_id for j in c.label)
                            for c in d.cells}
                 return _Cells(d, heading_intervals(boundary, rule, cents, np.full(len(cents), r)),
-                              cell_graph(d.links), observe, [c.index for c in d.cells])
+                              graph, observe, [c.index for c in d.cells])
             key = _cells_key(r, tracks, panels_per_metre)
             per_radius[r] = key, cache.get(key, cells)
         key, entry = per_radius[r]
