@@ -5,11 +5,12 @@ radius and shared by the pursuers that have it (without tracks, once for all rad
 coverage gains are computed per pursuer for all cell centroids of its decomposition in one
 batched call. A :class:`CellCache` keeps the decompositions (with their cells' heading
 intervals and the graph as the channel search reads it) across calls: the coordinator plans
-its pursuers one at a time, and between replans the hypotheses often do not change. It also keeps each pursuer's last plans by
-everything they are computed from: in a run most replans come on the 1 Hz cadence with no
-pursuer moved and the same hypotheses, and a plan is a pure function of those inputs, so
-the one kept is the one that would be computed. A plan holds its decomposition, so plans go
-when their decomposition leaves the cache: what the cache holds stays bounded by its size.
+its pursuers one at a time, and between replans the hypotheses often do not change. It also
+keeps each pursuer's last plans by everything they are computed from: in a run most replans
+come on the 1 Hz cadence with no pursuer moved and the same hypotheses, and a plan is a
+pure function of those inputs, so the one kept is the one that would be computed. A plan
+holds its decomposition, so plans go when their decomposition leaves the cache: what the
+cache holds stays bounded by its size.
 """
 
 from collections import OrderedDict
