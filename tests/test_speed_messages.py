@@ -205,3 +205,26 @@ def test_a_run_restores_the_collector_thresholds():
     with pytest.raises(RuntimeError):
         run_in_process(sc, on_step=fail)
     assert gc.get_threshold() == before
+
+
+@pytest.mark.parametrize('name', ['paper', 'paper_open'])
+def test_a_run_makes_no_reference_cycles(name):
+    # Why a run may leave the collector idle (runner.GC_THRESHOLD): with it off, a run
+    # leaves nothing unreachable that only a collection would free.
+    import dataclasses
+    import gc
+
+    from mp_bringup.runner import run_in_process
+    sc = dataclasses.replace(load_scenario(name), duration=30.0)
+    run_in_process(dataclasses.replace(sc, duration=1.0))  # imports and caches first
+    gc.collect()
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        run = run_in_process(sc)
+        found = gc.collect()
+    finally:
+        if enabled:
+            gc.enable()
+    assert len(run.detections) and len(run.tracks)  # a run that sensed and tracked
+    assert found == 0

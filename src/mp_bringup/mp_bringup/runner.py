@@ -110,8 +110,9 @@ class Bus:
                     take(topic, msg)
 
 
-GC_THRESHOLD = 20_000
-"""Allocations between the collections of the youngest generation during a run."""
+GC_THRESHOLD = 1_000_000
+"""Allocations between the collections of the youngest generation during a run (net of
+those freed): a default run, or a 20 x 50 team's, makes none."""
 
 StageHook = Callable[[str, Any, float, float, Outbox], None]
 """``(stage name, its ports, t, wall seconds, what it published)``, after each step."""
@@ -132,12 +133,14 @@ def run_in_process(scenario: Scenario, configs: StageConfigs = StageConfigs(),
     :class:`mp_msgs_py.conversions.Deferred` messages: the same values as rclpy messages
     (which ``deferred=False`` passes, as the nodes do), built only if read as messages.
     """
-    # A run makes some 10^5 short-lived objects a simulated minute (messages, states, track
-    # estimates), next to none of them in cycles: a collection every 700 allocations (the
-    # default) cost some 5-8 % of the run's CPU time. Less often, and as before afterwards:
-    # when garbage is collected changes no value the stages compute (none reads an address
-    # or depends on a finalizer's timing; the hypothesiser's id-keyed cache checks its
-    # weak reference).
+    # A run makes its objects (messages, states, track estimates) in no reference cycles:
+    # runs of the shipped scenarios and of a 20 x 50 team, the collector off, leave nothing
+    # for a collection to find. What a collection does is traverse what the run keeps (the
+    # wire) and what a step makes: at 20 000 allocations a default run made 15 collections,
+    # 0.19 s of its 1.2 s, and took 14-17 % longer. Only as a backstop then, and as before
+    # afterwards: when garbage is collected changes no value the stages
+    # compute (none reads an address or depends on a finalizer's timing; the hypothesiser's
+    # id-keyed cache checks its weak reference).
     thresholds = gc.get_threshold()
     gc.set_threshold(max(thresholds[0], GC_THRESHOLD), *thresholds[1:])
     try:
