@@ -207,6 +207,51 @@ def test_a_run_restores_the_collector_thresholds():
     assert gc.get_threshold() == before
 
 
+def test_concurrent_runs_restore_the_thresholds_when_the_last_ends():
+    # Two runs in threads (a Dask worker's) that overlap, the first ending first: the
+    # second keeps the raised threshold after the first ends, and the thresholds are the
+    # caller's again once both have (each restoring its own view left them raised).
+    import dataclasses
+    import gc
+    import threading
+
+    from mp_bringup.runner import GC_THRESHOLD, run_in_process
+    sc = dataclasses.replace(load_scenario('paper'), duration=0.3)
+    before = gc.get_threshold()
+    first_started, second_started, first_done = (threading.Event() for _ in range(3))
+    seen, errors = [], []
+
+    def first_step(t):
+        if not first_started.is_set():
+            first_started.set()
+            assert second_started.wait(60.0), 'the second run did not start'
+
+    def second_step(t):
+        if not second_started.is_set():
+            second_started.set()
+            assert first_done.wait(60.0), 'the first run did not end'
+            seen.append(gc.get_threshold())
+
+    def run(on_step, done=None):
+        try:
+            run_in_process(sc, on_step=on_step)
+        except BaseException as exc:  # (reported below: a thread's error is not raised)
+            errors.append(exc)
+        finally:
+            if done is not None:
+                done.set()
+    first = threading.Thread(target=run, args=(first_step, first_done))
+    second = threading.Thread(target=run, args=(second_step,))
+    first.start()
+    assert first_started.wait(60.0)
+    second.start()
+    first.join(60.0)
+    second.join(60.0)
+    assert not first.is_alive() and not second.is_alive() and not errors
+    assert seen and seen[0][0] >= GC_THRESHOLD
+    assert gc.get_threshold() == before
+
+
 @pytest.mark.parametrize('name', ['paper', 'paper_open'])
 def test_a_run_makes_no_reference_cycles(name):
     # Why a run may leave the collector idle (runner.GC_THRESHOLD): with it off, a run

@@ -10,8 +10,10 @@ the nodes (:func:`stage_configs`).
 """
 
 from collections import defaultdict
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 import gc
+import threading
 import time
 from typing import Any, Callable, Mapping, Optional
 
@@ -114,6 +116,29 @@ GC_THRESHOLD = 1_000_000
 """Allocations between the collections of the youngest generation during a run (net of
 those freed): a default run, or a 20 x 50 team's, makes none."""
 
+_COLLECTOR_LOCK = threading.Lock()
+_COLLECTOR = {'runs': 0, 'before': None}
+"""Runs under way in this process (threads: a Dask worker's), the thresholds before the
+first: the last one to end restores them."""
+
+
+@contextmanager
+def _collector_idle():
+    """Raise the youngest generation's threshold to :data:`GC_THRESHOLD` while runs last."""
+    with _COLLECTOR_LOCK:
+        if not _COLLECTOR['runs']:
+            before = _COLLECTOR['before'] = gc.get_threshold()
+            gc.set_threshold(max(before[0], GC_THRESHOLD), *before[1:])
+        _COLLECTOR['runs'] += 1
+    try:
+        yield
+    finally:
+        with _COLLECTOR_LOCK:
+            _COLLECTOR['runs'] -= 1
+            if not _COLLECTOR['runs']:
+                gc.set_threshold(*_COLLECTOR['before'])
+
+
 StageHook = Callable[[str, Any, float, float, Outbox], None]
 """``(stage name, its ports, t, wall seconds, what it published)``, after each step."""
 
@@ -137,16 +162,12 @@ def run_in_process(scenario: Scenario, configs: StageConfigs = StageConfigs(),
     # runs of the shipped scenarios and of a 20 x 50 team, the collector off, leave nothing
     # for a collection to find. What a collection does is traverse what the run keeps (the
     # wire) and what a step makes: at 20 000 allocations a default run made 15 collections,
-    # 0.19 s of its 1.2 s, and took 14-17 % longer. Only as a backstop then, and as before
-    # afterwards: when garbage is collected changes no value the stages
-    # compute (none reads an address or depends on a finalizer's timing; the hypothesiser's
-    # id-keyed cache checks its weak reference).
-    thresholds = gc.get_threshold()
-    gc.set_threshold(max(thresholds[0], GC_THRESHOLD), *thresholds[1:])
-    try:
+    # 0.10-0.19 s of 1.1-1.2 s, and took 14-17 % longer. Only as a backstop then, and as
+    # before afterwards (the last of concurrent runs restores it): when garbage is collected
+    # changes no value the stages compute (none reads an address or depends on a
+    # finalizer's timing; the hypothesiser's id-keyed cache checks its weak reference).
+    with _collector_idle():
         return _run(scenario, configs, on_step, on_stage, link, keep, deferred)
-    finally:
-        gc.set_threshold(*thresholds)
 
 
 def _run(scenario: Scenario, configs: StageConfigs, on_step: Optional[Callable[[float], None]],
