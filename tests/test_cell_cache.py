@@ -176,3 +176,12 @@ def test_pursuers_of_every_radius_share_the_decomposition_without_tracks():
     assert len(entries) == len(set(radii)) == cache.misses
     assert all(e.decomposition is entries[0].decomposition for e in entries)
     assert len({e.intervals[0].tobytes() for e in entries}) == len(radii)
+
+
+def test_a_cache_of_size_zero_keeps_no_bare_decomposition():
+    sc, free, boundary, pursuers = _paper_inputs()
+    cache = CellCache(size=0)
+    for i in range(len(pursuers)):
+        plan_detection(boundary, free, pursuers, [], sc.k_coverage, Weights(), movable=[i],
+                       cache=cache)
+    assert cache._bare is None and not cache._entries and (cache.hits, cache.plan_hits) == (0, 0)

@@ -210,7 +210,8 @@ def test_a_run_restores_the_collector_thresholds():
 def test_concurrent_runs_restore_the_thresholds_when_the_last_ends():
     # Two runs in threads (a Dask worker's) that overlap, the first ending first: the
     # second keeps the raised threshold after the first ends, and the thresholds are the
-    # caller's again once both have (each restoring its own view left them raised).
+    # caller's again once both have. (When each run restored what it had found, the first
+    # restored 700 under the second, and the second then restored the raised one.)
     import dataclasses
     import gc
     import threading

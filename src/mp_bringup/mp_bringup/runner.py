@@ -114,7 +114,7 @@ class Bus:
 
 GC_THRESHOLD = 1_000_000
 """Allocations between the collections of the youngest generation during a run (net of
-those freed): a default run, or a 20 x 50 team's, makes none."""
+those freed): a default run, or a 20 x 50 team's, makes no collection at all."""
 
 _COLLECTOR_LOCK = threading.Lock()
 _COLLECTOR = {'runs': 0, 'before': None}
@@ -161,11 +161,13 @@ def run_in_process(scenario: Scenario, configs: StageConfigs = StageConfigs(),
     # A run makes its objects (messages, states, track estimates) in no reference cycles:
     # runs of the shipped scenarios and of a 20 x 50 team, the collector off, leave nothing
     # for a collection to find. What a collection does is traverse what the run keeps (the
-    # wire) and what a step makes: at 20 000 allocations a default run made 15 collections,
-    # 0.10-0.19 s of 1.1-1.2 s, and took 14-17 % longer. Only as a backstop then, and as
-    # before afterwards (the last of concurrent runs restores it): when garbage is collected
-    # changes no value the stages compute (none reads an address or depends on a
-    # finalizer's timing; the hypothesiser's id-keyed cache checks its weak reference).
+    # wire) and what a step makes: at 20 000 allocations a default run made 15 collections
+    # (0.10-0.19 s of 1.1-1.2 s), and without them it is 1.12x faster. Only as a backstop
+    # then, and as before afterwards (the last of concurrent runs restores it): when garbage
+    # is collected changes no value the stages compute (none reads an address or depends on
+    # a finalizer's timing; the hypothesiser's id-keyed cache checks its weak reference).
+    # The threshold is the process's: threads that run runs back to back (a Dask worker's)
+    # keep it raised for the rest of that process's code too, until the last run ends.
     with _collector_idle():
         return _run(scenario, configs, on_step, on_stage, link, keep, deferred)
 

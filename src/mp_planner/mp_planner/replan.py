@@ -80,7 +80,8 @@ class CellCache:
     """The decomposition and cell heading intervals per (radius, hypotheses), last used kept.
 
     Valid for one free space, boundary and quadrature (one per planner): the key holds only
-    what changes during a run. With ``size`` 0 it keeps nothing, plans included.
+    what changes during a run. It holds ``size`` entries and the decomposition without
+    C-targets (:meth:`bare`, the smallest). With ``size`` 0 it keeps nothing, plans included.
     """
 
     def __init__(self, size: int = 16):
@@ -152,7 +153,9 @@ class CellCache:
         Without tracks the cells do not depend on the sensor's radius: the pursuers of
         every radius planned with none (all claimed by others) share one decomposition.
         """
-        if self._bare is None or not self._size:
+        if not self._size:
+            return make()
+        if self._bare is None:
             self._bare = make()
         return self._bare
 
