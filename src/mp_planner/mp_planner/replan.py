@@ -10,7 +10,7 @@ keeps each pursuer's last plans by everything they are computed from: in a run m
 come on the 1 Hz cadence with no pursuer moved and the same hypotheses, and a plan is a
 pure function of those inputs, so the one kept is the one that would be computed. A plan
 holds its decomposition, so plans go when their decomposition leaves the cache: what the
-cache holds stays bounded by its size.
+cache holds stays bounded by its size (and the one decomposition without tracks).
 """
 
 from collections import OrderedDict
