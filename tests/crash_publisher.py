@@ -23,6 +23,7 @@ process in the teardown that followed (a segfault in ``destroy_node``), ending t
 suite. Here such a crash would end only this process, and its logs are written before.
 """
 
+import faulthandler
 import os
 import sys
 import time
@@ -79,6 +80,10 @@ def main() -> int:
         executor.spin_once(timeout_sec=0.01)
     print(f'subscribed {time.time()!r}', flush=True)
     end = time.monotonic() + seconds
+    # Where it hangs, if it does (once in CI, session 20, before its logs; its stderr is the
+    # test's failure message): every thread's stack, 30 s past the end, from a thread of
+    # faulthandler's own that does not need the interpreter.
+    faulthandler.dump_traceback_later(seconds + 30.0, exit=False)
     while time.monotonic() < end:
         executor.spin_once(timeout_sec=0.01)
     for path, rows in ((progress_log, [f'{k} {s!r} {at!r}\n' for k, s, at in progress]),
@@ -88,6 +93,7 @@ def main() -> int:
             f.flush()
             os.fsync(f.fileno())
     print('logged', flush=True)
+    faulthandler.cancel_dump_traceback_later()
     executor.shutdown()
     node.destroy_node()
     rclpy.shutdown()
