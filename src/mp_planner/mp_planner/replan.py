@@ -201,8 +201,9 @@ def plan_detection(boundary: np.ndarray, free: BaseGeometry,
         boundary, free, pursuers, tracks, k, weights, movable, panels_per_metre, cache))
 
 
-def _bare(free: BaseGeometry) -> tuple[Decomposition, CellGraph]:
-    d = decompose(free)
+def _decomposed(free: BaseGeometry, regions: Sequence[BaseGeometry] = ()
+                ) -> tuple[Decomposition, CellGraph]:
+    d = decompose(free, regions)
     return d, cell_graph(d.links)
 
 
@@ -226,11 +227,10 @@ def _plan_detection(boundary: np.ndarray, free: BaseGeometry,
         if r not in per_radius:
             def cells(r=r):
                 if tracks:
-                    d = decompose(free, [hypothesis_c_target(t.points, t.half_width, r)
-                                         for t in tracks])
-                    graph = cell_graph(d.links)
+                    d, graph = _decomposed(free, [hypothesis_c_target(t.points, t.half_width, r)
+                                                  for t in tracks])
                 else:
-                    d, graph = cache.bare(lambda: _bare(free))
+                    d, graph = cache.bare(lambda: _decomposed(free))
                 cents = np.array([c.centroid for c in d.cells]).reshape(-1, 2)
                 observe = {c.index: frozenset(tracks[j].track_id for j in c.label)
                            for c in d.cells}
